@@ -6,8 +6,8 @@ use mpi::topology::SimpleCommunicator;
 
 use crate::config::{CollisionKind, Derived};
 use crate::lbm::{
-    self, boundary, macroscopic, stream_collide, Bgk, Fields, Forcing, Populations, Sides,
-    SlabPlace, Trt,
+    self, boundary, macroscopic, stream_collide, Bgk, Fields, Forcing, Populations, RowSpans,
+    Sides, SlabPlace, Trt,
 };
 use crate::parallel::{Decomposition, HaloExchange};
 
@@ -34,6 +34,8 @@ pub struct FluidSlab {
     pub body_force: [f64; 2],
     /// Per-cell force density (x, y) on the local interior, when the IBM is active.
     pub force_field: Option<(Vec<f64>, Vec<f64>)>,
+    /// Where `force_field` may be non-zero (`None`: anywhere); the sweep applies it there only.
+    pub force_near: Option<RowSpans>,
     halo: HaloExchange,
     halo_fresh: bool,
     /// Steps completed (drives time-dependent boundaries such as ramped inlets).
@@ -64,6 +66,7 @@ impl FluidSlab {
             op,
             body_force: derived.body_force,
             force_field: None,
+            force_near: None,
             halo: HaloExchange::default(),
             halo_fresh: false,
             step_count: 0,
@@ -72,7 +75,7 @@ impl FluidSlab {
 
     /// The forcing of the next sweep.
     pub fn forcing(&self) -> Forcing<'_> {
-        forcing_of(&self.force_field, self.body_force)
+        forcing_of(&self.force_field, self.force_near.as_ref(), self.body_force)
     }
 
     /// Fill the halo of the current lattice: inter-slab and periodic faces from the
@@ -97,7 +100,7 @@ impl FluidSlab {
     /// One LBM step: halo fill, then collide and stream.
     pub fn step(&mut self, comm: &SimpleCommunicator, decomp: &Decomposition) {
         self.fill_halo(comm, decomp);
-        let forcing = forcing_of(&self.force_field, self.body_force);
+        let forcing = forcing_of(&self.force_field, self.force_near.as_ref(), self.body_force);
         match self.op {
             Operator::Bgk(op) => stream_collide(&mut self.pops, op, forcing),
             Operator::Trt(op) => stream_collide(&mut self.pops, op, forcing),
@@ -112,14 +115,14 @@ impl FluidSlab {
         lbm::macroscopic::compute(&self.pops, self.forcing(), out);
     }
 
-    /// As [`FluidSlab::fields`] for the cells `spans[y].0 .. spans[y].1` of each own row y
+    /// As [`FluidSlab::fields`] for the cells of `spans` (own rows, global columns)
     /// only (see [`lbm::macroscopic::compute_rows`]). Collective (the halo fill).
     pub fn fields_rows(
         &mut self,
         comm: &SimpleCommunicator,
         decomp: &Decomposition,
         out: &mut Fields,
-        spans: &[(usize, usize)],
+        spans: &RowSpans,
     ) {
         self.fill_halo(comm, decomp);
         lbm::macroscopic::compute_rows(&self.pops, self.forcing(), out, Some(spans));
@@ -127,9 +130,18 @@ impl FluidSlab {
 }
 
 /// The forcing described by an optional per-cell field and a uniform part.
-fn forcing_of(field: &Option<(Vec<f64>, Vec<f64>)>, uniform: [f64; 2]) -> Forcing<'_> {
+fn forcing_of<'a>(
+    field: &'a Option<(Vec<f64>, Vec<f64>)>,
+    near: Option<&'a RowSpans>,
+    uniform: [f64; 2],
+) -> Forcing<'a> {
     match field {
-        Some((fx, fy)) => Forcing::Field { uniform, fx, fy },
+        Some((fx, fy)) => Forcing::Field {
+            uniform,
+            fx,
+            fy,
+            near,
+        },
         None if uniform == [0.0, 0.0] => Forcing::None,
         None => Forcing::Uniform(uniform),
     }

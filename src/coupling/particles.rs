@@ -21,7 +21,7 @@ use crate::ibm::{
     particle_loads, DeltaKernel, Grid, HydroLoad, LatticeScales, MarkerSet, MultiDirectForcing,
     Rows, Slab, WindowFields,
 };
-use crate::lbm::Fields;
+use crate::lbm::{Fields, RowSpans};
 use crate::parallel::particles::{
     all_gather_bytes, all_to_all_v_counts, by_source, ExchangeError, ParticleExchange, SlabBounds,
 };
@@ -134,9 +134,6 @@ pub struct ParticleCoupling {
     win_ux: Vec<f64>,
     win_uy: Vec<f64>,
     win_rho: Vec<f64>,
-    /// Own rows near particles this step / the previous step (see `rows_needed`).
-    rows_buf: Vec<(usize, usize)>,
-    rows_prev: Vec<(usize, usize)>,
     /// DEM sub-steps of the last outer step.
     pub n_sub: usize,
     /// Fluid momentum inside each owned particle at the last IBM step (lattice units):
@@ -239,8 +236,6 @@ impl ParticleCoupling {
             win_ux: Vec::new(),
             win_uy: Vec::new(),
             win_rho: Vec::new(),
-            rows_buf: Vec::new(),
-            rows_prev: Vec::new(),
             n_sub: 0,
             inside_prev: BTreeMap::new(),
             clip_a: Vec::new(),
@@ -305,14 +300,13 @@ impl ParticleCoupling {
         Ok(())
     }
 
-    /// The cells of each own row (index from the slab's first row; `(x0, x1)`, empty when
-    /// x0 = x1) whose ρ and u* the forcing of this step reads: within the stencil reach of
-    /// a particle held here, or inside its box. A stencil of another rank that reads one of
-    /// these cells belongs to a particle held here too (see [`crate::parallel::particles`]),
-    /// so the window halos are covered.
-    pub fn rows_needed(&self, decomp: &Decomposition, out: &mut Vec<(usize, usize)>) {
-        out.clear();
-        out.resize(decomp.ny, (0, 0));
+    /// The cells of the own rows (rows from the slab's first row, global columns) whose ρ
+    /// and u* the forcing of this step reads and where its force field may be non-zero:
+    /// the box of every particle held here, widened by the stencil reach. A stencil of
+    /// another rank that reads one of these cells belongs to a particle held here too (see
+    /// [`crate::parallel::particles`]), so the window halos are covered.
+    pub fn cells_needed(&self, decomp: &Decomposition, out: &mut RowSpans) {
+        out.begin();
         let pad = (self.halo + 2) as f64;
         let nx = self.grid.nx as f64;
         let (y0, ny) = (decomp.y0 as f64, decomp.ny as f64);
@@ -324,14 +318,9 @@ impl ParticleCoupling {
             }
             let x0 = (p.aabb.min.x / self.h - pad).floor().max(0.0) as usize;
             let x1 = (p.aabb.max.x / self.h + pad).ceil().min(nx) as usize;
-            for r in &mut out[lo as usize..=hi as usize] {
-                *r = if r.0 == r.1 {
-                    (x0, x1)
-                } else {
-                    (r.0.min(x0), r.1.max(x1))
-                };
-            }
+            out.add_box(lo as usize, hi as usize + 1, x0, x1);
         }
+        out.finish(decomp.ny);
     }
 
     /// Markers at the particles' current positions (lattice units), in id order.
@@ -414,35 +403,39 @@ impl ParticleCoupling {
         fields: &Fields,
     ) -> Result<(Vec<f64>, Vec<f64>), ParticleError> {
         let mut out = (Vec::new(), Vec::new());
-        self.force_into(world, decomp, fields, &mut out)?;
+        let mut near = RowSpans::default();
+        self.cells_needed(decomp, &mut near);
+        self.force_into(world, decomp, fields, &near, &mut out)?;
         Ok(out)
     }
 
-    /// As [`ParticleCoupling::force`], writing the force density into `out` (reused
-    /// buffers: the run loop keeps them from step to step).
+    /// As [`ParticleCoupling::force`], with the cells `near` of
+    /// [`cells_needed`](Self::cells_needed) (the only cells of `fields` it reads) and the
+    /// force density in `out`: the buffers of the forcing itself, lent to the caller until
+    /// the next call, which takes them back (pass them back unchanged: only the cells the
+    /// forcing spread to are cleared then, not the whole slab).
     pub fn force_into(
         &mut self,
         world: &SimpleCommunicator,
         decomp: &Decomposition,
         fields: &Fields,
+        near: &RowSpans,
         out: &mut (Vec<f64>, Vec<f64>),
     ) -> Result<(), ParticleError> {
+        self.mdf.restore_force_field(std::mem::take(out));
         self.rebuild_markers()?;
         let nx = self.grid.nx;
         let halo = self.halo;
         let nwin = (decomp.ny + 2 * halo) * nx;
-        // Only the rows the stencils and inside sums read are copied (`rows_needed`); the
-        // others keep stale values that nothing reads.
-        let mut rows = std::mem::take(&mut self.rows_buf);
-        self.rows_needed(decomp, &mut rows);
-        self.rows_buf = rows;
+        // Only the cells the stencils and inside sums read are copied; the others keep
+        // stale values that nothing reads.
         for (w, own) in [
             (&mut self.win_ux, &fields.ux),
             (&mut self.win_uy, &fields.uy),
             (&mut self.win_rho, &fields.rho),
         ] {
             w.resize(nwin, f64::NAN);
-            for (r, &(a, b)) in self.rows_buf.iter().enumerate() {
+            for (r, a, b) in near.iter() {
                 let k = halo + r;
                 w[k * nx + a..k * nx + b].copy_from_slice(&own[r * nx + a..r * nx + b]);
             }
@@ -470,26 +463,8 @@ impl ParticleCoupling {
                 parallel::exchange_window_rows(world, decomp, nx, halo, &mut [dux, duy]);
                 Ok(())
             })?;
-        // The force is zero outside the rows near particles: clear last step's rows, copy
-        // this step's (the buffers persist between steps).
-        let (fx, fy) = self.mdf.force_field();
-        let n = fx.len();
-        for v in [&mut out.0, &mut out.1] {
-            if v.len() != n {
-                v.clear();
-                v.resize(n, 0.0);
-                self.rows_prev.clear();
-            }
-        }
-        for (r, &(a, b)) in self.rows_prev.iter().enumerate() {
-            out.0[r * nx + a..r * nx + b].fill(0.0);
-            out.1[r * nx + a..r * nx + b].fill(0.0);
-        }
-        for (r, &(a, b)) in self.rows_buf.iter().enumerate() {
-            out.0[r * nx + a..r * nx + b].copy_from_slice(&fx[r * nx + a..r * nx + b]);
-            out.1[r * nx + a..r * nx + b].copy_from_slice(&fy[r * nx + a..r * nx + b]);
-        }
-        self.rows_prev.clone_from(&self.rows_buf);
+        // The force field is zero outside the cells spread to (within `near`).
+        *out = self.mdf.take_force_field();
         let inside = if self.internal_fluid {
             Some(self.inside_momentum(decomp, fields, (&out.0, &out.1)))
         } else {

@@ -434,22 +434,26 @@ pub fn run(
             world, case, &dir, steps, start, &derived, t0, m0, slab, ok, message,
         )
     };
-    let mut rows_needed: Vec<(usize, usize)> = Vec::new();
+    let mut near = crate::lbm::RowSpans::default();
     let mut force_buf: (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
     for step in start + 1..=derived.steps {
         if let Some(pc) = particles.as_mut() {
             // S3–S8, then S9 on the pre-forcing fluid state u* (body force only).
             pc.advance_dem(world)?;
-            pc.rows_needed(&decomp, &mut rows_needed);
-            slab.fields_rows(world, &decomp, &mut fields, &rows_needed);
-            pc.force_into(world, &decomp, &fields, &mut force_buf)?;
+            pc.cells_needed(&decomp, &mut near);
+            slab.fields_rows(world, &decomp, &mut fields, &near);
+            pc.force_into(world, &decomp, &fields, &near, &mut force_buf)?;
             slab.force_field = Some(std::mem::take(&mut force_buf));
+            slab.force_near = Some(std::mem::take(&mut near));
         }
         slab.step(world, &decomp);
         // Outputs and guards see u* (the IBM force of the next step is not known yet). The
-        // force buffers are kept for the next step (no allocation per step).
+        // force buffers go back to the forcing, the spans are kept (no allocation per step).
         if let Some(f) = slab.force_field.take() {
             force_buf = f;
+        }
+        if let Some(s) = slab.force_near.take() {
+            near = s;
         }
         let last = step == derived.steps;
         if let Some(pc) = &particles {

@@ -907,6 +907,25 @@ impl MultiDirectForcing {
         (&self.fx, &self.fy)
     }
 
+    /// Take the force field buffers (as [`force_field`](Self::force_field)) without a copy,
+    /// e.g. to hand them to the fluid sweep; give them back unchanged with
+    /// [`restore_force_field`](Self::restore_force_field) before the next
+    /// [`begin`](Self::begin), which then clears only the cells the last plan spread to.
+    pub fn take_force_field(&mut self) -> (Vec<f64>, Vec<f64>) {
+        (std::mem::take(&mut self.fx), std::mem::take(&mut self.fy))
+    }
+
+    /// Return the buffers of [`take_force_field`](Self::take_force_field). Anything else
+    /// (e.g. empty vectors) makes the next [`begin`](Self::begin) start from fresh zeros.
+    pub fn restore_force_field(&mut self, (fx, fy): (Vec<f64>, Vec<f64>)) {
+        let n = self.last_slab.map(|s| s.own.ny * s.grid.nx);
+        if Some(fx.len()) != n || Some(fy.len()) != n {
+            self.last_slab = None;
+        }
+        self.fx = fx;
+        self.fy = fy;
+    }
+
     /// The velocity correction Δu on the window (row-major `window.ny × nx`).
     pub fn correction(&self) -> (&[f64], &[f64]) {
         (&self.dux, &self.duy)

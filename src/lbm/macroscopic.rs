@@ -7,6 +7,7 @@
 use rayon::prelude::*;
 
 use super::lattice::{equilibrium, CX, CY, Q};
+use super::spans::RowSpans;
 use super::storage::Populations;
 use super::stream::Forcing;
 
@@ -29,15 +30,15 @@ pub fn compute(pops: &Populations, forcing: Forcing<'_>, out: &mut Fields) {
     compute_rows(pops, forcing, out, None)
 }
 
-/// As [`compute`], for the cells x in `spans[y].0 .. spans[y].1` of each interior row y only
-/// (all with `None`); the other cells of `out` keep whatever they held. The immersed
+/// As [`compute`], for the cells of `spans` only (all with `None`); the other cells of
+/// `out` keep whatever they held. The immersed
 /// boundary needs ρ and u* only near the particles: computing every cell each step cost as
 /// much as the stream–collide sweep.
 pub fn compute_rows(
     pops: &Populations,
     forcing: Forcing<'_>,
     out: &mut Fields,
-    spans: Option<&[(usize, usize)]>,
+    spans: Option<&RowSpans>,
 ) {
     let (nx, ny) = (pops.nx(), pops.ny());
     let n = nx * ny;
@@ -47,39 +48,16 @@ pub fn compute_rows(
     let (g, field) = match forcing {
         Forcing::None => ([0.0; 2], None),
         Forcing::Uniform(g) => (g, None),
-        Forcing::Field { uniform, fx, fy } => (uniform, Some((fx, fy))),
+        Forcing::Field {
+            uniform, fx, fy, ..
+        } => (uniform, Some((fx, fy))),
     };
     let planes: [&[f64]; Q] = std::array::from_fn(|q| pops.plane(q));
     let stride = pops.stride();
     let row = |(y, ((r, ux), uy)): RowOut<'_>| {
-        let (x0, x1) = spans.map_or((0, nx), |s| s[y]);
-        if x0 >= x1 {
-            return;
-        }
-        // The row of each plane that direction q pulls from: cell (x − c_x, y − c_y) of the
-        // padded layout is at (y − c_y + 1)·stride + (x − c_x + 1).
-        let src: [&[f64]; Q] = std::array::from_fn(|q| {
-            let o = ((y as isize - CY[q] as isize + 1) as usize) * stride;
-            let o = (o as isize + 1 - CX[q] as isize) as usize;
-            &planes[q][o + x0..o + x1]
-        });
-        for x in x0..x1 {
-            let k = x - x0;
-            let (mut rho, mut jx, mut jy) = (0.0, 0.0, 0.0);
-            for q in 0..Q {
-                let v = src[q][k];
-                rho += v;
-                jx += v * CX[q] as f64;
-                jy += v * CY[q] as f64;
-            }
-            let (mut fx, mut fy) = (g[0], g[1]);
-            if let Some((ffx, ffy)) = field {
-                fx += ffx[y * nx + x];
-                fy += ffy[y * nx + x];
-            }
-            r[x] = rho;
-            ux[x] = (jx + 0.5 * fx) / rho;
-            uy[x] = (jy + 0.5 * fy) / rho;
+        let whole = [(0, nx)];
+        for &(x0, x1) in spans.map_or(&whole[..], |s| s.row(y)) {
+            row_span(&planes, stride, g, field, nx, y, x0, x1, r, ux, uy);
         }
     };
     // One thread: stay on the caller (see `stream::sweep`).
@@ -97,6 +75,50 @@ pub fn compute_rows(
             .zip(out.uy.par_chunks_mut(nx))
             .enumerate()
             .for_each(row);
+    }
+}
+
+/// ρ and u of the cells `x0..x1` of interior row y into `r`, `ux`, `uy` (that row of the
+/// output), with the uniform force `g` plus the field's value at each cell.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn row_span(
+    planes: &[&[f64]; Q],
+    stride: usize,
+    g: [f64; 2],
+    field: Option<(&[f64], &[f64])>,
+    nx: usize,
+    y: usize,
+    x0: usize,
+    x1: usize,
+    r: &mut [f64],
+    ux: &mut [f64],
+    uy: &mut [f64],
+) {
+    // The row of each plane that direction q pulls from: cell (x − c_x, y − c_y) of the
+    // padded layout is at (y − c_y + 1)·stride + (x − c_x + 1).
+    let src: [&[f64]; Q] = std::array::from_fn(|q| {
+        let o = ((y as isize - CY[q] as isize + 1) as usize) * stride;
+        let o = (o as isize + 1 - CX[q] as isize) as usize;
+        &planes[q][o + x0..o + x1]
+    });
+    for x in x0..x1 {
+        let k = x - x0;
+        let (mut rho, mut jx, mut jy) = (0.0, 0.0, 0.0);
+        for q in 0..Q {
+            let v = src[q][k];
+            rho += v;
+            jx += v * CX[q] as f64;
+            jy += v * CY[q] as f64;
+        }
+        let (mut fx, mut fy) = (g[0], g[1]);
+        if let Some((ffx, ffy)) = field {
+            fx += ffx[y * nx + x];
+            fy += ffy[y * nx + x];
+        }
+        r[x] = rho;
+        ux[x] = (jx + 0.5 * fx) / rho;
+        uy[x] = (jy + 0.5 * fy) / rho;
     }
 }
 

@@ -7,11 +7,13 @@ pub mod boundary;
 pub mod collision;
 pub mod lattice;
 pub mod macroscopic;
+pub mod spans;
 pub mod storage;
 pub mod stream;
 
 pub use boundary::{Face, Side, Sides, SlabPlace};
 pub use collision::{Bgk, Collision, Trt};
 pub use macroscopic::Fields;
+pub use spans::RowSpans;
 pub use storage::Populations;
 pub use stream::{stream_collide, Forcing};

@@ -15,6 +15,7 @@ use rayon::prelude::*;
 
 use super::collision::Collision;
 use super::lattice::{CX, CY, Q};
+use super::spans::RowSpans;
 use super::storage::Populations;
 
 /// Force density acting on the fluid in this sweep (lattice units).
@@ -33,6 +34,11 @@ pub enum Forcing<'a> {
         fx: &'a [f64],
         /// Per-cell y component.
         fy: &'a [f64],
+        /// Where the field may be non-zero (`None`: anywhere). Outside these cells the
+        /// sweep runs the kernel without the field (which neither reads it nor spends the
+        /// forcing arithmetic on zeros: the same bits, as Guo's terms of a zero force are
+        /// exact zeros).
+        near: Option<&'a RowSpans>,
     },
 }
 
@@ -51,63 +57,116 @@ unsafe impl Sync for Ptrs {}
 /// ([`crate::lbm::boundary`] and the halo exchange).
 pub fn stream_collide<C: Collision>(pops: &mut Populations, op: C, forcing: Forcing<'_>) {
     match forcing {
-        Forcing::None => sweep::<C, false, false>(pops, op, [0.0; 2], &[], &[]),
-        Forcing::Uniform(g) => sweep::<C, true, false>(pops, op, g, &[], &[]),
-        Forcing::Field { uniform, fx, fy } => {
+        Forcing::None => sweep::<C, false>(pops, op, [0.0; 2], None),
+        Forcing::Uniform(g) => sweep::<C, true>(pops, op, g, None),
+        Forcing::Field {
+            uniform,
+            fx,
+            fy,
+            near,
+        } => {
             let n = pops.nx() * pops.ny();
             assert!(fx.len() == n && fy.len() == n, "force field size mismatch");
-            sweep::<C, true, true>(pops, op, uniform, fx, fy)
+            if let Some(s) = near {
+                assert_eq!(s.ny(), pops.ny(), "force field spans: row count mismatch");
+            }
+            let uniform_forced = uniform != [0.0, 0.0];
+            match uniform_forced {
+                true => sweep::<C, true>(pops, op, uniform, Some((fx, fy, near))),
+                false => sweep::<C, false>(pops, op, uniform, Some((fx, fy, near))),
+            }
         }
     }
     pops.swap();
 }
 
-fn sweep<C: Collision, const FORCED: bool, const FIELD: bool>(
+/// The field of [`Forcing::Field`]: (fx, fy, where it may be non-zero).
+type FieldRef<'a> = Option<(&'a [f64], &'a [f64], Option<&'a RowSpans>)>;
+
+/// The sweep; `FORCED`: the uniform force `g` is non-zero (cells outside the field's spans
+/// use it alone).
+fn sweep<C: Collision, const FORCED: bool>(
     pops: &mut Populations,
     op: C,
     g: [f64; 2],
-    fx: &[f64],
-    fy: &[f64],
+    field: FieldRef<'_>,
 ) {
     let (nx, ny, stride) = (pops.nx(), pops.ny(), pops.stride());
     let (src, dst) = pops.planes_mut();
     let p = Ptrs { src, dst };
     // Rows per task: enough work to amortise scheduling, deterministic either way.
     let min_len = (16384 / nx.max(1)).max(1);
+    let whole = [(0, nx)];
     let row = move |y: usize| {
         let p = p;
         // SAFETY: for interior row y, the source rows y−1..=y+1 and columns −1..=nx exist in
         // the padded plane; each destination row is written by exactly one task.
-        unsafe {
+        let (s, mut d) = unsafe {
             let row = (y + 1) * stride + 1; // offset of (0, y)
             let s: [&[f64]; Q] = std::array::from_fn(|q| {
                 let off = row as isize - CY[q] as isize * stride as isize - CX[q] as isize;
                 std::slice::from_raw_parts(p.src[q].offset(off), nx)
             });
-            let mut d: [&mut [f64]; Q] =
+            let d: [&mut [f64]; Q] =
                 std::array::from_fn(|q| std::slice::from_raw_parts_mut(p.dst[q].add(row), nx));
-            let (rfx, rfy) = if FIELD {
-                (&fx[y * nx..(y + 1) * nx], &fy[y * nx..(y + 1) * nx])
-            } else {
-                (&[][..], &[][..])
-            };
+            (s, d)
+        };
+        // Cells [a, b) of the row with (FIELD) or without the per-cell field.
+        let mut run = |a: usize, b: usize, with_field: bool| {
+            if a >= b {
+                return;
+            }
             let [d0, d1, d2, d3, d4, d5, d6, d7, d8] = &mut d;
-            row_kernel::<C, FORCED, FIELD>(
-                op,
-                g,
-                rfx,
-                rfy,
-                (s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8]),
-                d0,
-                d1,
-                d2,
-                d3,
-                d4,
-                d5,
-                d6,
-                d7,
-                d8,
+            let s9 = (
+                &s[0][a..b],
+                &s[1][a..b],
+                &s[2][a..b],
+                &s[3][a..b],
+                &s[4][a..b],
+                &s[5][a..b],
+                &s[6][a..b],
+                &s[7][a..b],
+                &s[8][a..b],
             );
+            let (d0, d1, d2, d3) = (&mut d0[a..b], &mut d1[a..b], &mut d2[a..b], &mut d3[a..b]);
+            let (d4, d5, d6, d7) = (&mut d4[a..b], &mut d5[a..b], &mut d6[a..b], &mut d7[a..b]);
+            let d8 = &mut d8[a..b];
+            match (with_field, field) {
+                (true, Some((fx, fy, _))) => {
+                    let (rfx, rfy) = (&fx[y * nx + a..y * nx + b], &fy[y * nx + a..y * nx + b]);
+                    row_kernel::<C, true, true>(
+                        op, g, rfx, rfy, s9, d0, d1, d2, d3, d4, d5, d6, d7, d8,
+                    );
+                }
+                _ => row_kernel::<C, FORCED, false>(
+                    op,
+                    g,
+                    &[],
+                    &[],
+                    s9,
+                    d0,
+                    d1,
+                    d2,
+                    d3,
+                    d4,
+                    d5,
+                    d6,
+                    d7,
+                    d8,
+                ),
+            }
+        };
+        match field {
+            None => run(0, nx, false),
+            Some((_, _, near)) => {
+                let mut x = 0;
+                for &(a, b) in near.map_or(&whole[..], |s| s.row(y)) {
+                    run(x, a, false);
+                    run(a, b, true);
+                    x = b;
+                }
+                run(x, nx, false);
+            }
         }
     };
     // One thread: no hand-off to the pool (waking a worker every step costs more than a

@@ -1,0 +1,128 @@
+//! Column spans per interior row of a slab: the cells near the immersed particles, where
+//! the macroscopic fields are computed and the IBM force field is non-zero.
+//!
+//! Built from boxes (one per particle), each row's spans sorted and merged, so the set of
+//! cells does not depend on the order the boxes came in (nor on the decomposition, for
+//! boxes given in global columns).
+
+/// Disjoint, sorted column spans `[x0, x1)` of each interior row `0..ny`.
+#[derive(Clone, Debug, Default)]
+pub struct RowSpans {
+    /// `start[y]..start[y + 1]` index the spans of row y.
+    start: Vec<usize>,
+    spans: Vec<(usize, usize)>,
+    /// (row, x0, x1) of every box row, before merging.
+    pending: Vec<(usize, usize, usize)>,
+}
+
+impl RowSpans {
+    /// Every cell of an `nx × ny` slab.
+    pub fn full(nx: usize, ny: usize) -> Self {
+        let mut s = Self::default();
+        s.begin();
+        if nx > 0 {
+            s.add_box(0, ny, 0, nx);
+        }
+        s.finish(ny);
+        s
+    }
+
+    /// Start a new set (keeps the allocations).
+    pub fn begin(&mut self) {
+        self.pending.clear();
+    }
+
+    /// Add the cells `x0..x1` of rows `y0..y1`.
+    pub fn add_box(&mut self, y0: usize, y1: usize, x0: usize, x1: usize) {
+        if x0 < x1 {
+            self.pending.extend((y0..y1).map(|y| (y, x0, x1)));
+        }
+    }
+
+    /// Merge the boxes added since [`begin`](Self::begin) into the spans of rows `0..ny`
+    /// (rows ≥ ny are dropped).
+    pub fn finish(&mut self, ny: usize) {
+        self.pending.sort_unstable();
+        self.start.clear();
+        self.spans.clear();
+        let mut k = 0;
+        for y in 0..ny {
+            self.start.push(self.spans.len());
+            while k < self.pending.len() && self.pending[k].0 == y {
+                let (_, a, b) = self.pending[k];
+                let in_row = self.spans.len() > self.start[y];
+                match self.spans.last_mut() {
+                    // Overlapping or adjacent to the last span of this row: extend it.
+                    Some(last) if in_row && a <= last.1 => last.1 = last.1.max(b),
+                    _ => self.spans.push((a, b)),
+                }
+                k += 1;
+            }
+        }
+        self.start.push(self.spans.len());
+    }
+
+    /// Number of rows.
+    pub fn ny(&self) -> usize {
+        self.start.len().saturating_sub(1)
+    }
+
+    /// The spans of row y.
+    pub fn row(&self, y: usize) -> &[(usize, usize)] {
+        &self.spans[self.start[y]..self.start[y + 1]]
+    }
+
+    /// Cells covered.
+    pub fn cells(&self) -> usize {
+        self.spans.iter().map(|(a, b)| b - a).sum()
+    }
+
+    /// Every span as (row, x0, x1), row by row.
+    pub fn iter(&self) -> impl Iterator<Item = (usize, usize, usize)> + '_ {
+        (0..self.ny()).flat_map(move |y| self.row(y).iter().map(move |&(a, b)| (y, a, b)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn boxes_merge_per_row_in_any_order() {
+        let mut a = RowSpans::default();
+        a.begin();
+        a.add_box(1, 3, 10, 20);
+        a.add_box(2, 4, 15, 30);
+        a.add_box(2, 3, 40, 45);
+        a.add_box(0, 1, 30, 31);
+        a.finish(4);
+        let mut b = RowSpans::default();
+        b.begin();
+        b.add_box(0, 1, 30, 31);
+        b.add_box(2, 3, 40, 45);
+        b.add_box(2, 4, 15, 30);
+        b.add_box(1, 3, 10, 20);
+        b.finish(4);
+        let want = vec![
+            (0, 30, 31),
+            (1, 10, 20),
+            (2, 10, 30),
+            (2, 40, 45),
+            (3, 15, 30),
+        ];
+        assert_eq!(a.iter().collect::<Vec<_>>(), want);
+        assert_eq!(b.iter().collect::<Vec<_>>(), want);
+        assert_eq!(a.cells(), 1 + 10 + 20 + 5 + 15);
+    }
+
+    #[test]
+    fn adjacent_spans_join_and_rows_beyond_are_dropped() {
+        let mut s = RowSpans::default();
+        s.begin();
+        s.add_box(0, 5, 0, 4);
+        s.add_box(0, 5, 4, 8);
+        s.finish(2);
+        assert_eq!(s.iter().collect::<Vec<_>>(), vec![(0, 0, 8), (1, 0, 8)]);
+        assert_eq!(RowSpans::full(3, 2).cells(), 6);
+    }
+}
