@@ -288,6 +288,8 @@ fn summary_json_is_written_atomically() {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("summary.json");
     let s = RunSummary {
+        row_starts: Vec::new(),
+        row_resplits: 0,
         case_name: "c".into(),
         steps: 3,
         simulated_time_s: 1e-3,

@@ -10,6 +10,16 @@ use common::*;
 /// Run a case (file or text) on `ranks` × `threads` with overrides; (particles.csv, last
 /// fields).
 fn run(tag: &str, case_path: &std::path::Path, sets: &[&str], ranks: usize) -> (String, Snapshot) {
+    run_with_summary(tag, case_path, sets, ranks).0
+}
+
+/// As [`run`], also returning the run's summary.json.
+fn run_with_summary(
+    tag: &str,
+    case_path: &std::path::Path,
+    sets: &[&str],
+    ranks: usize,
+) -> ((String, Snapshot), polylbm::io::RunSummary) {
     let dir = scratch(&format!("{tag}-{ranks}r"));
     let out = dir.join("out");
     let mut args: Vec<String> = vec![
@@ -26,7 +36,7 @@ fn run(tag: &str, case_path: &std::path::Path, sets: &[&str], ranks: usize) -> (
     let o = mpirun(ranks, 1, &refs);
     assert_ok(&o);
     let csv = std::fs::read_to_string(out.join("particles.csv")).unwrap();
-    (csv, read_fields(&out, last_step(&out)))
+    ((csv, read_fields(&out, last_step(&out))), summary(&out))
 }
 
 fn bits(v: &[f64]) -> Vec<u64> {
@@ -115,14 +125,52 @@ fn eighteen_polygons_shortened_is_bit_identical_on_1_2_3_ranks() {
         r.iter().rev().take(18).all(|x| x[5] < 0.0),
         "every polygon must have started to fall"
     );
-    let spans_cut = r.iter().take(18).any(|x| (x[3] - 0.0533).abs() < 1.2e-3);
-    assert!(
-        spans_cut,
-        "no polygon near the rank cut at 5.33 cm: the test is too weak"
-    );
     for ranks in [2, 3] {
-        assert_same("18 polygons", &one, &run("p18", &case, &sets, ranks), ranks);
+        let (other, s) = run_with_summary("p18", &case, &sets, ranks);
+        assert_same("18 polygons", &one, &other, ranks);
+        // The rows are re-split by cost before the first step (`[balance]`): the slabs
+        // holding polygons are thinner than the even split's. Some polygon must span a cut
+        // (ghost on two ranks), else the comparison proves little.
+        assert!(
+            s.row_resplits >= 1,
+            "{ranks} ranks: the rows were never re-split"
+        );
+        let cuts: Vec<f64> = s.row_starts[1..ranks]
+            .iter()
+            .map(|&y| y as f64 * 1e-4)
+            .collect();
+        let even: Vec<u64> = (0..=ranks as u64).map(|r| r * 800 / ranks as u64).collect();
+        assert_ne!(s.row_starts, even, "{ranks} ranks: the split stayed even");
+        let spans_cut = r
+            .iter()
+            .take(18)
+            .any(|x| cuts.iter().any(|c| (x[3] - c).abs() < 1.2e-3));
+        assert!(
+            spans_cut,
+            "{ranks} ranks: no polygon near a rank cut {cuts:?}: the test is too weak"
+        );
     }
+}
+
+#[test]
+fn rows_re_split_every_few_steps_as_particles_fall_stay_bit_identical() {
+    // The two-particle case on 3 ranks with a re-split every 10 steps: the split follows
+    // the falling, colliding particles (several re-splits, populations and particles
+    // moving between ranks each time), and the result is the one-rank result, bit for bit.
+    let dir = scratch("resplit-case");
+    let case = dir.join("case.toml");
+    std::fs::write(&case, TWO_PARTICLES).unwrap();
+    let sets = ["time.end=0.2", "output.interval=0.2", "balance.every=10"];
+    let one = run("resplit", &case, &sets, 1);
+    let (other, s) = run_with_summary("resplit", &case, &sets, 3);
+    assert_same("re-split", &one, &other, 3);
+    assert!(
+        s.row_resplits >= 3,
+        "only {} re-splits: the test needs the split to move",
+        s.row_resplits
+    );
+    assert_eq!(s.row_starts.len(), 4);
+    assert_eq!(s.row_starts[3], 60);
 }
 
 #[test]
@@ -133,7 +181,8 @@ fn slabs_thinner_than_particles_crossing_several_faces_are_bit_identical() {
     let dir = scratch("thin-case");
     let case = dir.join("case.toml");
     std::fs::write(&case, TWO_PARTICLES).unwrap();
-    let sets = ["time.end=0.2", "output.interval=0.2"];
+    // The even split, fixed (the faces below assume it).
+    let sets = ["time.end=0.2", "output.interval=0.2", "balance.every=0"];
     let ranks = 10;
     let one = run("thin", &case, &sets, 1);
     // Slab faces crossed by each centroid (60 rows of h = 0.2 mm split as the solver does).

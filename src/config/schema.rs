@@ -70,6 +70,51 @@ pub struct Case {
     /// Immersed-boundary coupling of the particles to the fluid.
     #[serde(default)]
     pub ibm: Ibm,
+    /// Load balance of the row slabs between the ranks.
+    #[serde(default)]
+    pub balance: Balance,
+}
+
+/// Load balance (`[balance]`): with particles, the rows near them cost more (IBM stencils,
+/// inside-fluid sums), so the slab split follows a per-row cost and moves with the
+/// particles. Results do not depend on the split (bit-identical on any rank count), only
+/// the speed does.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Balance {
+    /// LBM steps between re-splits of the rows (also once before the first step); 0: the
+    /// even split, fixed. Only runs with particles on 2+ ranks re-split.
+    #[serde(default = "rebalance_every")]
+    pub every: u64,
+    /// Cost of a lattice cell within a particle's IBM box (its bounding box widened by the
+    /// stencil reach), relative to a plain fluid cell (which costs 1): the measured IBM +
+    /// inside-sum overhead per such cell (18-polygon case, `polylbm bench --case`: ≈ 4).
+    #[serde(default = "particle_cell_cost")]
+    pub particle_cell_cost: f64,
+    /// Re-split only when the predicted largest slab cost exceeds the best split's by this
+    /// fraction (moving rows costs about one step).
+    #[serde(default = "balance_tolerance")]
+    pub tolerance: f64,
+}
+
+fn rebalance_every() -> u64 {
+    200
+}
+fn particle_cell_cost() -> f64 {
+    4.0
+}
+fn balance_tolerance() -> f64 {
+    0.03
+}
+
+impl Default for Balance {
+    fn default() -> Self {
+        Self {
+            every: rebalance_every(),
+            particle_cell_cost: particle_cell_cost(),
+            tolerance: balance_tolerance(),
+        }
+    }
 }
 
 /// Immersed-boundary parameters (`[ibm]`).
@@ -484,6 +529,21 @@ impl Case {
                 "name",
                 format!("{:?}", self.name),
                 "must be a non-empty name without slashes",
+            ));
+        }
+        let b = &self.balance;
+        if !(b.particle_cell_cost.is_finite() && b.particle_cell_cost >= 0.0) {
+            return Err(bad(
+                "balance.particle_cell_cost",
+                b.particle_cell_cost,
+                "must be finite and ≥ 0",
+            ));
+        }
+        if !(b.tolerance.is_finite() && b.tolerance >= 0.0) {
+            return Err(bad(
+                "balance.tolerance",
+                b.tolerance,
+                "must be finite and ≥ 0",
             ));
         }
         let d = &self.domain;

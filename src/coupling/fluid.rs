@@ -109,6 +109,29 @@ impl FluidSlab {
         self.step_count += 1;
     }
 
+    /// Move the populations to the row split `new` (same ranks, from `old`, which this
+    /// slab follows now): the state is unchanged, only which rank holds which rows.
+    /// Collective.
+    pub fn redistribute(
+        &mut self,
+        comm: &SimpleCommunicator,
+        old: &Decomposition,
+        new: &Decomposition,
+    ) {
+        let mut data = Vec::new();
+        self.pops.export_interior(&mut data);
+        let row_len = lbm::lattice::Q * self.place.nx;
+        let mine = crate::parallel::redistribute_rows(comm, old, new, row_len, &data);
+        let mut pops = Populations::new(self.place.nx, new.ny);
+        pops.import_interior(&mine);
+        self.pops = pops;
+        self.place.y0 = new.y0;
+        self.place.ny = new.ny;
+        self.force_field = None;
+        self.force_near = None;
+        self.invalidate_halo();
+    }
+
     /// Macroscopic fields (lattice units) of the current state.
     pub fn fields(&mut self, comm: &SimpleCommunicator, decomp: &Decomposition, out: &mut Fields) {
         self.fill_halo(comm, decomp);

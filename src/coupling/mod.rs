@@ -2,6 +2,7 @@
 //! immersed boundary forcing, collision, streaming and boundary conditions, plus output
 //! scheduling and run-time guards. Orchestrates `lbm`, `dem`, `ibm`, `parallel` and `io`.
 
+pub mod balance;
 pub mod checkpoint;
 pub mod fluid;
 pub mod particles;

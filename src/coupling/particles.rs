@@ -323,6 +323,27 @@ impl ParticleCoupling {
         out.finish(decomp.ny);
     }
 
+    /// Follow a new row split of the lattice (same ranks): the particles whose centroid
+    /// now lies in another rank's slab move there at the next
+    /// [`advance_dem`](Self::advance_dem). Call between LBM steps, on every rank.
+    pub fn set_decomposition(&mut self, decomp: &Decomposition) {
+        self.exchange.set_slabs(SlabBounds::of(decomp, self.h));
+    }
+
+    /// Relative cost of each own row (index from the slab's first row) for the row
+    /// balance: 1 per lattice cell plus `weight` per cell of
+    /// [`cells_needed`](Self::cells_needed) (the IBM and inside-sum work near particles).
+    pub fn row_costs(&self, decomp: &Decomposition, weight: f64, near: &mut RowSpans) -> Vec<f64> {
+        self.cells_needed(decomp, near);
+        let nx = self.grid.nx as f64;
+        (0..decomp.ny)
+            .map(|y| {
+                let c: usize = near.row(y).iter().map(|(a, b)| b - a).sum();
+                nx + weight * c as f64
+            })
+            .collect()
+    }
+
     /// Markers at the particles' current positions (lattice units), in id order.
     fn rebuild_markers(&mut self) -> Result<(), ParticleError> {
         self.markers.clear();

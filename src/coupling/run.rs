@@ -241,7 +241,11 @@ pub fn run(
     }
     let dir = opts.out.clone().unwrap_or_else(|| case.output_dir());
     let periodic_y = case.boundary.bottom_is_periodic();
-    let decomp = Decomposition::new(derived.ny, size, rank, periodic_y);
+    // The row split; re-split by cost during the run when particles move (`[balance]`),
+    // so the output and checkpoint closures read it when they run.
+    let decomp_cell =
+        std::cell::RefCell::new(Decomposition::new(derived.ny, size, rank, periodic_y));
+    let decomp = decomp_cell.borrow().clone();
     let mut slab = FluidSlab::new(&derived, &decomp, case.fluid.magic);
     apply_initial(&mut slab, case, &derived, &decomp);
     let mut particles = if case.particles.is_empty() {
@@ -293,6 +297,7 @@ pub fn run(
                  fields: &mut Fields,
                  particles: &Option<super::particles::ParticleCoupling>,
                  step: u64| {
+        let decomp = decomp_cell.borrow();
         slab.fields(world, &decomp, fields);
         let (ids, offsets, vertices) = match particles {
             Some(pc) => pc.polygons(world),
@@ -328,6 +333,7 @@ pub fn run(
                       particles: &Option<super::particles::ParticleCoupling>,
                       step: u64|
      -> Result<Option<PathBuf>, RunError> {
+        let decomp = decomp_cell.borrow();
         let p = super::checkpoint::save(
             world,
             &dir,
@@ -355,6 +361,7 @@ pub fn run(
                fields: &mut Fields,
                particles: &Option<super::particles::ParticleCoupling>,
                step: u64| {
+        let decomp = decomp_cell.borrow();
         slab.fields(world, &decomp, fields);
         let speed: Vec<f64> = fields
             .ux
@@ -426,17 +433,51 @@ pub fn run(
         derived.cells as f64,
         case.output.log_every,
     );
+    let resplits = std::cell::Cell::new(0u64);
     world.barrier();
     let t0 = Instant::now();
     // summary.json of this run after `steps` steps (collective).
     let summary = |slab: &FluidSlab, steps: u64, ok: bool, message: Option<String>| {
+        let d = decomp_cell.borrow();
         write_summary(
-            world, case, &dir, steps, start, &derived, t0, m0, slab, ok, message,
+            world,
+            case,
+            &dir,
+            steps,
+            start,
+            &derived,
+            t0,
+            m0,
+            slab,
+            (d.starts(), resplits.get()),
+            ok,
+            message,
         )
     };
     let mut near = crate::lbm::RowSpans::default();
     let mut force_buf: (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
+    let rebalance_due = |step: u64| {
+        size > 1 && case.balance.every > 0 && (step == start || step % case.balance.every == 0)
+    };
     for step in start + 1..=derived.steps {
+        if let Some(pc) = particles.as_mut().filter(|_| rebalance_due(step - 1)) {
+            // Before the step: the particles migrate at its selection.
+            let mut d = decomp_cell.borrow_mut();
+            if let Some(r) =
+                super::balance::rebalance(world, case, &mut d, &mut slab, pc, &mut near)
+            {
+                resplits.set(resplits.get() + 1);
+                if rank == 0 {
+                    tracing::debug!(
+                        "step {step}: rows re-split by cost, imbalance {:.3} -> {:.3}, starts {:?}",
+                        r.imbalance.0,
+                        r.imbalance.1,
+                        r.starts
+                    );
+                }
+            }
+        }
+        let decomp = decomp_cell.borrow().clone();
         if let Some(pc) = particles.as_mut() {
             // S3–S8, then S9 on the pre-forcing fluid state u* (body force only).
             pc.advance_dem(world)?;
@@ -598,6 +639,7 @@ fn write_summary(
     t0: Instant,
     m0: f64,
     slab: &FluidSlab,
+    split: (&[usize], u64),
     ok: bool,
     message: Option<String>,
 ) -> Result<(f64, f64, f64), RunError> {
@@ -607,6 +649,8 @@ fn write_summary(
     let drift = (m1 - m0) / m0;
     if world.rank() == 0 {
         let s = RunSummary {
+            row_starts: split.0.iter().map(|&y| y as u64).collect(),
+            row_resplits: split.1,
             case_name: case.name.clone(),
             steps,
             simulated_time_s: steps as f64 * derived.dt,
@@ -720,6 +764,8 @@ fn run_dem_only(
         let wall = parallel::max_f64(world, t0.elapsed().as_secs_f64());
         if rank0 {
             let s = RunSummary {
+                row_starts: Vec::new(),
+                row_resplits: 0,
                 case_name: case.name.clone(),
                 steps,
                 simulated_time_s: steps as f64 * dt,

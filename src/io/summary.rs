@@ -35,6 +35,13 @@ pub struct RunSummary {
     /// Optional one-line explanation (e.g. the reason the run stopped).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub message: Option<String>,
+    /// The row split at the end, first global row of every rank then the row count
+    /// (absent for DEM-only runs); differs from the even split after `[balance]` re-splits.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub row_starts: Vec<u64>,
+    /// How many times the rows were re-split by cost during this run (`[balance]`).
+    #[serde(default)]
+    pub row_resplits: u64,
 }
 
 mod nan_as_null {
@@ -84,6 +91,8 @@ mod tests {
 
     fn sample() -> RunSummary {
         RunSummary {
+            row_starts: vec![0, 10],
+            row_resplits: 0,
             case_name: "dkt".into(),
             steps: 1000,
             simulated_time_s: 0.5,

@@ -7,9 +7,9 @@ pub mod halo;
 pub mod particles;
 pub mod rows;
 
-pub use decomposition::{split_rows, Decomposition};
+pub use decomposition::{balanced_starts, imbalance, split_rows, Decomposition};
 pub use halo::HaloExchange;
-pub use rows::exchange_window_rows;
+pub use rows::{all_gather_rows, exchange_window_rows, redistribute_rows};
 
 use mpi::collective::SystemOperation;
 use mpi::topology::{Communicator, SimpleCommunicator};

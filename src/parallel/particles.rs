@@ -73,6 +73,13 @@ impl SlabBounds {
         Self { bounds }
     }
 
+    /// The slabs of a (possibly cost-balanced) fluid decomposition, rows of height `h` m.
+    pub fn of(decomp: &super::Decomposition, h: f64) -> Self {
+        Self {
+            bounds: decomp.starts().iter().map(|&y| y as f64 * h).collect(),
+        }
+    }
+
     /// `size` equal slabs of [y0, y1] (runs without a lattice).
     pub fn uniform(y0: f64, y1: f64, size: usize) -> Self {
         let bounds = (0..=size)
@@ -181,6 +188,18 @@ impl ParticleExchange {
     /// The slab bounds.
     pub fn slabs(&self) -> &SlabBounds {
         &self.slabs
+    }
+
+    /// New slab bounds (same number of slabs), e.g. after the fluid rows were rebalanced:
+    /// the next [`select`](Self::select) migrates every particle whose centroid now lies
+    /// in another rank's slab, with its histories, and rebuilds the ghosts.
+    pub fn set_slabs(&mut self, slabs: SlabBounds) {
+        assert_eq!(
+            slabs.len(),
+            self.slabs.len(),
+            "the number of slabs is fixed"
+        );
+        self.slabs = slabs;
     }
 
     /// The rank that should own particle `p` now, by its centroid (it does from the next

@@ -12,12 +12,12 @@ use mpi::datatype::{Partition, PartitionMut};
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
 
-use super::decomposition::{split_rows, Decomposition};
+use super::decomposition::Decomposition;
 
 /// Global rows (wrapped) that `rank`'s window needs from others, in window order, paired
 /// with the window index: (k, global row).
 fn halo_rows_of(d: &Decomposition, rank: usize, halo: usize) -> Vec<(usize, usize)> {
-    let (y0, ny) = split_rows(d.ny_global, d.size, rank);
+    let (y0, ny) = d.rows_of(rank);
     let n = d.ny_global as isize;
     let mut v = Vec::with_capacity(2 * halo);
     for k in 0..ny + 2 * halo {
@@ -95,4 +95,42 @@ pub fn exchange_window_rows(
             cursor[o] += nx;
         }
     }
+}
+
+/// Move row-major data (`row_len` values per own row, rows of `old`) to the owners of the
+/// rows under `new` (same ranks); returns this rank's rows of `new`, in row order.
+/// Collective.
+pub fn redistribute_rows(
+    comm: &SimpleCommunicator,
+    old: &Decomposition,
+    new: &Decomposition,
+    row_len: usize,
+    data: &[f64],
+) -> Vec<f64> {
+    assert_eq!(data.len(), old.ny * row_len, "row data has the wrong size");
+    let mut out: Vec<Vec<f64>> = vec![Vec::new(); old.size];
+    for (k, row) in data.chunks(row_len.max(1)).enumerate().take(old.ny) {
+        out[new.owner_of_row(old.y0 + k)].extend_from_slice(row);
+    }
+    // Sources arrive in rank order, i.e. in row order, each in its own row order.
+    let got = super::particles::all_to_all_v(comm, &out);
+    assert_eq!(got.len(), new.ny * row_len, "rows lost in redistribution");
+    got
+}
+
+/// Every rank's rows (row-major, `local.len()` = own rows × row length), on every rank, in
+/// global row order. Collective.
+pub fn all_gather_rows(comm: &SimpleCommunicator, local: &[f64]) -> Vec<f64> {
+    let size = comm.size() as usize;
+    let n = local.len() as i32;
+    let mut counts = vec![0i32; size];
+    comm.all_gather_into(&n, &mut counts[..]);
+    let displs = super::displacements(&counts);
+    let total: i32 = counts.iter().sum();
+    let mut all = vec![0.0f64; total as usize];
+    {
+        let mut part = PartitionMut::new(&mut all[..], &counts[..], &displs[..]);
+        comm.all_gather_varcount_into(local, &mut part);
+    }
+    all
 }
