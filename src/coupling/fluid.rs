@@ -138,17 +138,25 @@ impl FluidSlab {
         lbm::macroscopic::compute(&self.pops, self.forcing(), out);
     }
 
-    /// As [`FluidSlab::fields`] for the cells of `spans` (own rows, global columns)
-    /// only (see [`lbm::macroscopic::compute_rows`]). Collective (the halo fill).
-    pub fn fields_rows(
+    /// ρ and u* (lattice units) of the cells of `spans` (own rows, global columns) into
+    /// window arrays that hold `first_row` rows before the own rows (see
+    /// [`lbm::macroscopic::compute_rows_into`]). Collective (the halo fill).
+    pub fn fields_into(
         &mut self,
         comm: &SimpleCommunicator,
         decomp: &Decomposition,
-        out: &mut Fields,
         spans: &RowSpans,
+        first_row: usize,
+        out: (&mut [f64], &mut [f64], &mut [f64]),
     ) {
         self.fill_halo(comm, decomp);
-        lbm::macroscopic::compute_rows(&self.pops, self.forcing(), out, Some(spans));
+        lbm::macroscopic::compute_rows_into(
+            &self.pops,
+            self.forcing(),
+            out,
+            first_row,
+            Some(spans),
+        );
     }
 }
 

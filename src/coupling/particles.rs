@@ -21,7 +21,7 @@ use crate::ibm::{
     particle_loads, DeltaKernel, Grid, HydroLoad, LatticeScales, MarkerSet, MultiDirectForcing,
     Rows, Slab, WindowFields,
 };
-use crate::lbm::{Fields, RowSpans};
+use crate::lbm::RowSpans;
 use crate::parallel::particles::{
     all_gather_bytes, all_to_all_v_counts, by_source, ExchangeError, ParticleExchange, SlabBounds,
 };
@@ -413,34 +413,37 @@ impl ParticleCoupling {
         Ok(())
     }
 
-    /// S9: immersed-boundary forcing. `fields` are the pre-forcing ρ and u* of this rank's
-    /// own rows (lattice units); returns the force density of the own rows (fx, fy) for the
-    /// collision, and sets the owned particles' hydrodynamic loads (their external force
-    /// and torque for the next DEM sub-cycles). Collective.
-    pub fn force(
+    /// The IBM window arrays (ρ, u_x, u_y; own rows of `decomp` plus `halo` rows on each
+    /// side, row-major) sized for `decomp`, with the number of rows before the own rows: the
+    /// caller writes the pre-forcing ρ and u* of the cells of
+    /// [`cells_needed`](Self::cells_needed) into the own rows (e.g.
+    /// [`super::fluid::FluidSlab::fields_into`]) before [`force_into`](Self::force_into);
+    /// the other cells are never read.
+    pub fn windows_mut(
         &mut self,
-        world: &SimpleCommunicator,
         decomp: &Decomposition,
-        fields: &Fields,
-    ) -> Result<(Vec<f64>, Vec<f64>), ParticleError> {
-        let mut out = (Vec::new(), Vec::new());
-        let mut near = RowSpans::default();
-        self.cells_needed(decomp, &mut near);
-        self.force_into(world, decomp, fields, &near, &mut out)?;
-        Ok(out)
+    ) -> (usize, (&mut [f64], &mut [f64], &mut [f64])) {
+        let nwin = (decomp.ny + 2 * self.halo) * self.grid.nx;
+        for w in [&mut self.win_rho, &mut self.win_ux, &mut self.win_uy] {
+            w.resize(nwin, f64::NAN);
+        }
+        (
+            self.halo,
+            (&mut self.win_rho, &mut self.win_ux, &mut self.win_uy),
+        )
     }
 
-    /// As [`ParticleCoupling::force`], with the cells `near` of
-    /// [`cells_needed`](Self::cells_needed) (the only cells of `fields` it reads) and the
-    /// force density in `out`: the buffers of the forcing itself, lent to the caller until
-    /// the next call, which takes them back (pass them back unchanged: only the cells the
-    /// forcing spread to are cleared then, not the whole slab).
+    /// S9: immersed-boundary forcing from the pre-forcing ρ and u* of the own rows in the
+    /// windows ([`windows_mut`](Self::windows_mut)); the force density of the own rows
+    /// (fx, fy, row-major, lattice units) for the collision goes to `out`, and the owned particles' hydrodynamic loads become their
+    /// external force and torque for the next DEM sub-cycles. `out` holds the buffers of
+    /// the forcing itself, lent to the caller until the next call, which takes them back
+    /// (pass them back unchanged: only the cells the forcing spread to are cleared then,
+    /// not the whole slab). Collective.
     pub fn force_into(
         &mut self,
         world: &SimpleCommunicator,
         decomp: &Decomposition,
-        fields: &Fields,
-        near: &RowSpans,
         out: &mut (Vec<f64>, Vec<f64>),
     ) -> Result<(), ParticleError> {
         self.mdf.restore_force_field(std::mem::take(out));
@@ -448,19 +451,7 @@ impl ParticleCoupling {
         let nx = self.grid.nx;
         let halo = self.halo;
         let nwin = (decomp.ny + 2 * halo) * nx;
-        // Only the cells the stencils and inside sums read are copied; the others keep
-        // stale values that nothing reads.
-        for (w, own) in [
-            (&mut self.win_ux, &fields.ux),
-            (&mut self.win_uy, &fields.uy),
-            (&mut self.win_rho, &fields.rho),
-        ] {
-            w.resize(nwin, f64::NAN);
-            for (r, a, b) in near.iter() {
-                let k = halo + r;
-                w[k * nx + a..k * nx + b].copy_from_slice(&own[r * nx + a..r * nx + b]);
-            }
-        }
+        assert_eq!(self.win_rho.len(), nwin, "windows_mut() must come first");
         parallel::exchange_window_rows(
             world,
             decomp,
@@ -487,7 +478,7 @@ impl ParticleCoupling {
         // The force field is zero outside the cells spread to (within `near`).
         *out = self.mdf.take_force_field();
         let inside = if self.internal_fluid {
-            Some(self.inside_momentum(decomp, fields, (&out.0, &out.1)))
+            Some(self.inside_momentum(decomp, (&out.0, &out.1)))
         } else {
             None
         };
@@ -518,7 +509,6 @@ impl ParticleCoupling {
     fn inside_momentum(
         &mut self,
         decomp: &Decomposition,
-        fields: &Fields,
         force: (&[f64], &[f64]),
     ) -> Vec<Vec<f64>> {
         let (h, nx) = (self.h, self.grid.nx);
@@ -622,10 +612,11 @@ impl ParticleCoupling {
                         continue;
                     }
                     let c = (j - y0) * nx + i;
-                    let r2 = 2.0 * fields.rho[c];
+                    let cw = c + self.halo * nx;
+                    let r2 = 2.0 * self.win_rho[cw];
                     let (ux, uy) = (
-                        fields.ux[c] + force.0[c] / r2,
-                        fields.uy[c] + force.1[c] / r2,
+                        self.win_ux[cw] + force.0[c] / r2,
+                        self.win_uy[cw] + force.1[c] / r2,
                     );
                     let (rx, ry) = (i as f64 + 0.5 - xc.x, j as f64 + 0.5 - xc.y);
                     mx += phi * ux;

@@ -482,8 +482,9 @@ pub fn run(
             // S3–S8, then S9 on the pre-forcing fluid state u* (body force only).
             pc.advance_dem(world)?;
             pc.cells_needed(&decomp, &mut near);
-            slab.fields_rows(world, &decomp, &mut fields, &near);
-            pc.force_into(world, &decomp, &fields, &near, &mut force_buf)?;
+            let (first, win) = pc.windows_mut(&decomp);
+            slab.fields_into(world, &decomp, &near, first, win);
+            pc.force_into(world, &decomp, &mut force_buf)?;
             slab.force_field = Some(std::mem::take(&mut force_buf));
             slab.force_near = Some(std::mem::take(&mut near));
         }

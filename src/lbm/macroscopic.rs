@@ -40,11 +40,36 @@ pub fn compute_rows(
     out: &mut Fields,
     spans: Option<&RowSpans>,
 ) {
-    let (nx, ny) = (pops.nx(), pops.ny());
-    let n = nx * ny;
+    let n = pops.nx() * pops.ny();
     out.rho.resize(n, 0.0);
     out.ux.resize(n, 0.0);
     out.uy.resize(n, 0.0);
+    compute_rows_into(
+        pops,
+        forcing,
+        (&mut out.rho, &mut out.ux, &mut out.uy),
+        0,
+        spans,
+    );
+}
+
+/// As [`compute_rows`], into row-major arrays (ρ, u_x, u_y) that hold `first_row` other
+/// rows before the slab's (e.g. the halo rows of an IBM window): interior row y goes to
+/// row `first_row + y`. Panics if the arrays are too short.
+pub fn compute_rows_into(
+    pops: &Populations,
+    forcing: Forcing<'_>,
+    (rho, ux, uy): (&mut [f64], &mut [f64], &mut [f64]),
+    first_row: usize,
+    spans: Option<&RowSpans>,
+) {
+    let (nx, ny) = (pops.nx(), pops.ny());
+    let range = first_row * nx..(first_row + ny) * nx;
+    let (rho, ux, uy) = (
+        &mut rho[range.clone()],
+        &mut ux[range.clone()],
+        &mut uy[range],
+    );
     let (g, field) = match forcing {
         Forcing::None => ([0.0; 2], None),
         Forcing::Uniform(g) => (g, None),
@@ -62,17 +87,15 @@ pub fn compute_rows(
     };
     // One thread: stay on the caller (see `stream::sweep`).
     if rayon::current_num_threads() == 1 {
-        out.rho
-            .chunks_mut(nx)
-            .zip(out.ux.chunks_mut(nx))
-            .zip(out.uy.chunks_mut(nx))
+        rho.chunks_mut(nx)
+            .zip(ux.chunks_mut(nx))
+            .zip(uy.chunks_mut(nx))
             .enumerate()
             .for_each(row);
     } else {
-        out.rho
-            .par_chunks_mut(nx)
-            .zip(out.ux.par_chunks_mut(nx))
-            .zip(out.uy.par_chunks_mut(nx))
+        rho.par_chunks_mut(nx)
+            .zip(ux.par_chunks_mut(nx))
+            .zip(uy.par_chunks_mut(nx))
             .enumerate()
             .for_each(row);
     }

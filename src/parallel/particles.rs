@@ -616,6 +616,11 @@ pub fn all_to_all_v_counts<T: Equivalence + Default + Clone>(
     out: &[Vec<T>],
 ) -> (Vec<T>, Vec<usize>) {
     let size = out.len();
+    if size == 1 {
+        // One rank: what it sends is what it receives (no MPI call, which costs more than
+        // the copy).
+        return (out[0].clone(), vec![out[0].len()]);
+    }
     let counts: Vec<i32> = out.iter().map(|v| v.len() as i32).collect();
     let mut rcounts = vec![0i32; size];
     comm.all_to_all_into(&counts[..], &mut rcounts[..]);

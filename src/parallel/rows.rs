@@ -56,6 +56,10 @@ pub fn exchange_window_rows(
     }
     let size = d.size;
     let me = d.rank;
+    if size == 1 && !d.periodic_y {
+        // One rank, no periodic image: no halo row has an owner (and no MPI call).
+        return;
+    }
     // Send: for every rank q, the rows of q's halo that I own, in q's window order.
     let mut send = Vec::new();
     let mut send_counts = vec![0i32; size];
