@@ -147,7 +147,7 @@ impl FluidSlab {
         decomp: &Decomposition,
         spans: &RowSpans,
         first_row: usize,
-        out: (&mut [f64], &mut [f64], &mut [f64]),
+        out: lbm::macroscopic::FieldsMut<'_>,
     ) {
         self.fill_halo(comm, decomp);
         lbm::macroscopic::compute_rows_into(

@@ -422,7 +422,7 @@ impl ParticleCoupling {
     pub fn windows_mut(
         &mut self,
         decomp: &Decomposition,
-    ) -> (usize, (&mut [f64], &mut [f64], &mut [f64])) {
+    ) -> (usize, crate::lbm::macroscopic::FieldsMut<'_>) {
         let nwin = (decomp.ny + 2 * self.halo) * self.grid.nx;
         for w in [&mut self.win_rho, &mut self.win_ux, &mut self.win_uy] {
             w.resize(nwin, f64::NAN);

@@ -22,6 +22,9 @@ pub struct Fields {
     pub uy: Vec<f64>,
 }
 
+/// Mutable row-major (ρ, u_x, u_y) arrays.
+pub type FieldsMut<'a> = (&'a mut [f64], &'a mut [f64], &'a mut [f64]);
+
 /// One row of the output fields with its index: (y, ((ρ, u_x), u_y)).
 type RowOut<'a> = (usize, ((&'a mut [f64], &'a mut [f64]), &'a mut [f64]));
 
@@ -59,7 +62,7 @@ pub fn compute_rows(
 pub fn compute_rows_into(
     pops: &Populations,
     forcing: Forcing<'_>,
-    (rho, ux, uy): (&mut [f64], &mut [f64], &mut [f64]),
+    (rho, ux, uy): FieldsMut<'_>,
     first_row: usize,
     spans: Option<&RowSpans>,
 ) {
