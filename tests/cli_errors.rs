@@ -93,6 +93,15 @@ fn wrong_types_and_unknown_variants_are_named() {
 }
 
 #[test]
+fn ibm_retraction_outside_zero_to_one_lattice_spacing_is_rejected() {
+    assert_rejected(&["ibm.retraction=1.0"], "ibm.retraction");
+    assert_rejected(&["ibm.retraction=-0.1"], "ibm.retraction");
+    assert_rejected(&["ibm.retraction=nan"], "ibm.retraction");
+    let (ok, err) = try_case("check", GOOD, &["ibm.retraction=0.3"]);
+    assert!(ok, "{err}");
+}
+
+#[test]
 fn periodic_sides_must_come_in_pairs() {
     assert_rejected(&["boundary.left={ type = \"periodic\" }"], "boundary.left");
 }

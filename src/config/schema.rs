@@ -151,6 +151,15 @@ pub struct Ibm {
     /// sign every step). 0 switches it off.
     #[serde(default = "one_f")]
     pub virtual_mass: f64,
+    /// Retraction distance r of the markers into the body, in lattice spacings h (Breugem
+    /// 2012, J. Comput. Phys. 231, 4469–4498): every marker moves r h along the local
+    /// inward normal (a vertex along its bisector so that both adjacent edges move inward by
+    /// r h; see [`crate::ibm::retract_polygon_markers`]), which compensates the outward shift
+    /// of the effective boundary of a diffuse-interface IBM (Breugem: r ≈ 0.3 for his kernel
+    /// and multi-direct forcing). Arc lengths s_b are those of the retracted outline. 0 (the
+    /// default): markers on the surface.
+    #[serde(default)]
+    pub retraction: f64,
 }
 
 fn two_point() -> crate::ibm::DeltaKernel {
@@ -172,6 +181,7 @@ impl Default for Ibm {
             iterations: 1,
             internal_fluid: true,
             virtual_mass: 1.0,
+            retraction: 0.0,
         }
     }
 }
@@ -717,6 +727,13 @@ impl Case {
                 "ibm.virtual_mass",
                 self.ibm.virtual_mass,
                 "must be ≥ 0 (0: off)",
+            ));
+        }
+        if !(self.ibm.retraction >= 0.0 && self.ibm.retraction < 1.0) {
+            return Err(bad(
+                "ibm.retraction",
+                self.ibm.retraction,
+                "must be in [0, 1) (lattice spacings)",
             ));
         }
         if self.ibm.iterations == 0 {

@@ -143,6 +143,30 @@ pub struct ParticleCoupling {
     clip_b: Vec<Vec2>,
 }
 
+/// Body-frame markers moved inward by `r` (m) after Breugem (2012) (`ibm.retraction`, see
+/// [`crate::ibm::retract_polygon_markers`]), with the arc lengths s_b of the retracted
+/// outline (half the distances to the two neighbours); unchanged when r = 0.
+fn retract(shape: &crate::geometry::Polygon, markers: Vec<Marker>, r: f64) -> Vec<Marker> {
+    if r == 0.0 {
+        return markers;
+    }
+    let verts: Vec<[f64; 2]> = shape.vertices().iter().map(|v| [v.x, v.y]).collect();
+    let pos: Vec<[f64; 2]> = markers
+        .iter()
+        .map(|m| [m.body_pos.x, m.body_pos.y])
+        .collect();
+    let moved = crate::ibm::retract_polygon_markers(&verts, &pos, r);
+    let arc = crate::ibm::closed_curve_arc_lengths(&moved);
+    moved
+        .iter()
+        .zip(arc)
+        .map(|(p, s)| Marker {
+            body_pos: Vec2::new(p[0], p[1]),
+            arc_len: s,
+        })
+        .collect()
+}
+
 /// Words of a routed marker force: particle id, marker index, F_x, F_y.
 const FORCE_WORDS: usize = 4;
 /// Words of a routed inside-momentum row sum: particle id, row, m_x, m_y, l.
@@ -170,7 +194,7 @@ impl ParticleCoupling {
                     Some(k) => p.shape.markers_per_edge(k),
                     None => p.shape.markers(case.ibm.marker_spacing * h),
                 };
-                (*id, m)
+                (*id, retract(&p.shape, m, case.ibm.retraction * h))
             })
             .collect();
         // Virtual mass (see `Ibm::virtual_mass`): from the convex hull of each free particle.

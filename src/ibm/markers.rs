@@ -202,6 +202,104 @@ pub fn closed_curve_arc_lengths(positions: &[[f64; 2]]) -> Vec<f64> {
         .collect()
 }
 
+/// Largest displacement of a retracted vertex marker, in units of the retraction distance r
+/// (a miter limit): a corner sharper than 2·asin(1/3) ≈ 39° keeps its marker 3 r inward along
+/// the bisector instead of on the intersection of the two retracted edges, which would run
+/// off to infinity as the corner closes.
+pub const RETRACTION_MITER_LIMIT: f64 = 3.0;
+
+/// Markers of a polygon retracted inward by the distance `r` (same length unit as the
+/// positions; `r` ≥ 0), after Breugem (2012), J. Comput. Phys. 231, 4469–4498:
+/// the Lagrangian points of a diffuse-interface IBM are moved a distance r_d into the body
+/// so that the *effective* boundary, which a delta kernel of finite width pushes outward by a
+/// fraction of h, lands on the geometric one (he finds r_d ≈ 0.3 h for his kernel).
+///
+/// `vertices` is the polygon (either orientation); `markers` its boundary points in the order
+/// [`crate::geometry::Polygon::markers`] gives them: vertex 0, the points inside edge 0,
+/// vertex 1, … (vertex markers are exact copies of the vertices). A point inside edge k
+/// (from v_k to v_{k+1}) moves by r n_k, n_k the edge's unit inward normal, so it lies on the
+/// edge shifted inward by r. A vertex moves to the intersection of its two shifted edges,
+///   d = r (n_{k−1} + n_k) / (1 + n_{k−1}·n_k),
+/// along the bisector of the interior angle into the body, for a convex vertex and a reflex
+/// vertex of a concave polygon alike (|d| = r / cos(φ/2), φ the turn of the outline at the
+/// vertex, so that both adjacent edges move inward by r); |d| is capped at
+/// [`RETRACTION_MITER_LIMIT`] · r. Edges of zero length (below 1e-12 of the polygon's size)
+/// are skipped: a vertex takes the normals of the nearest proper edges before and after it.
+/// Returns the markers unchanged when r = 0 or every edge is degenerate. The retracted
+/// outline must stay a simple curve: r well below the inradius and the shortest edge.
+pub fn retract_polygon_markers(
+    vertices: &[[f64; 2]],
+    markers: &[[f64; 2]],
+    r: f64,
+) -> Vec<[f64; 2]> {
+    let n = vertices.len();
+    if r == 0.0 || n < 3 {
+        return markers.to_vec();
+    }
+    // Orientation: inward is to the left of the travel direction for counter-clockwise.
+    let twice_area: f64 = (0..n)
+        .map(|k| {
+            let a = vertices[k];
+            let b = vertices[(k + 1) % n];
+            a[0] * b[1] - b[0] * a[1]
+        })
+        .sum();
+    let sign = if twice_area >= 0.0 { 1.0 } else { -1.0 };
+    let size = vertices
+        .iter()
+        .flatten()
+        .fold(0.0_f64, |m, v| m.max(v.abs()))
+        .max(f64::MIN_POSITIVE);
+    let raw: Vec<Option<[f64; 2]>> = (0..n)
+        .map(|k| {
+            let a = vertices[k];
+            let b = vertices[(k + 1) % n];
+            let (tx, ty) = (b[0] - a[0], b[1] - a[1]);
+            let l = tx.hypot(ty);
+            (l > 1e-12 * size).then(|| [-sign * ty / l, sign * tx / l])
+        })
+        .collect();
+    if raw.iter().all(Option::is_none) {
+        return markers.to_vec();
+    }
+    // The normal of the nearest proper edge at or before / at or after each edge (wrapping).
+    let nearest = |k: usize, step: usize| {
+        (0..n)
+            .find_map(|j| raw[(k + step * j) % n])
+            .expect("a proper edge")
+    };
+    let before: Vec<[f64; 2]> = (0..n).map(|k| nearest(k, n - 1)).collect();
+    let after: Vec<[f64; 2]> = (0..n).map(|k| nearest(k, 1)).collect();
+    let vertex_shift = |k: usize| {
+        let a = before[(k + n - 1) % n];
+        let b = after[k];
+        let s = [a[0] + b[0], a[1] + b[1]];
+        let c = 1.0 + a[0] * b[0] + a[1] * b[1];
+        let len = s[0].hypot(s[1]);
+        if len < 1e-12 {
+            // The edges fold back onto each other (a 360° spike): move along the first.
+            return [r * a[0], r * a[1]];
+        }
+        // |s|/c is the miter factor 1/cos(half the turn); cap it.
+        let f = (r / c).min(RETRACTION_MITER_LIMIT * r / len);
+        [f * s[0], f * s[1]]
+    };
+    let mut out = Vec::with_capacity(markers.len());
+    let mut next_vertex = 0;
+    for m in markers {
+        let d = if next_vertex < n && *m == vertices[next_vertex] {
+            next_vertex += 1;
+            vertex_shift(next_vertex - 1)
+        } else {
+            let nk = after[next_vertex.max(1) - 1];
+            [r * nk[0], r * nk[1]]
+        };
+        out.push([m[0] + d[0], m[1] + d[1]]);
+    }
+    debug_assert_eq!(next_vertex, n, "markers not in polygon order");
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -268,6 +366,133 @@ mod tests {
                 );
             }
         }
+    }
+
+    use crate::geometry::Polygon;
+
+    fn pts(poly: &Polygon, per_edge: usize) -> (Vec<[f64; 2]>, Vec<[f64; 2]>) {
+        let v = poly.vertices().iter().map(|v| [v.x, v.y]).collect();
+        let m = poly
+            .markers_per_edge(per_edge)
+            .iter()
+            .map(|m| [m.body_pos.x, m.body_pos.y])
+            .collect();
+        (v, m)
+    }
+
+    /// Signed distance of `p` from the line through a→b, positive to the left.
+    fn left_of(a: [f64; 2], b: [f64; 2], p: [f64; 2]) -> f64 {
+        let (tx, ty) = (b[0] - a[0], b[1] - a[1]);
+        (tx * (p[1] - a[1]) - ty * (p[0] - a[0])) / tx.hypot(ty)
+    }
+
+    #[test]
+    fn retracted_square_markers_lie_on_the_shrunk_square() {
+        // Side 10 centred on the origin, 3 points inside every edge; r = 0.3: every marker on
+        // the square of half-side 4.7, the vertices at its corners.
+        let sq = Polygon::rectangle(10.0, 10.0).unwrap();
+        let (v, m) = pts(&sq, 3);
+        let out = retract_polygon_markers(&v, &m, 0.3);
+        assert_eq!(out.len(), 16);
+        for p in &out {
+            let e = p[0].abs().max(p[1].abs());
+            assert!((e - 4.7).abs() < 1e-12, "{p:?}");
+        }
+        for k in 0..4 {
+            let c = out[4 * k];
+            assert!((c[0].abs() - 4.7).abs() < 1e-12 && (c[1].abs() - 4.7).abs() < 1e-12);
+        }
+        // Orientation does not matter (clockwise vertices as their own markers); r = 0 is the
+        // identity.
+        let cw: Vec<[f64; 2]> = v.iter().rev().copied().collect();
+        for p in &retract_polygon_markers(&cw, &cw, 0.3) {
+            assert!((p[0].abs().max(p[1].abs()) - 4.7).abs() < 1e-12, "{p:?}");
+            assert!((p[0].abs() - 4.7).abs() < 1e-12 && (p[1].abs() - 4.7).abs() < 1e-12);
+        }
+        assert_eq!(retract_polygon_markers(&v, &m, 0.0), m);
+    }
+
+    #[test]
+    fn retracted_disk_polygon_has_apothem_shrunk_by_r() {
+        // The equal-area 128-gon of the Schäfer–Turek cylinder, D/h = 20 (R = 10 h), r = 0.3 h:
+        // the retracted vertices are a regular 128-gon of apothem a − r, i.e. circumradius
+        // R_c − r/cos(π/n); both are R − r to within 0.02 %.
+        let (radius, n, r) = (10.0, 128, 0.3);
+        let disk = Polygon::disk(radius, n).unwrap();
+        let (v, m) = pts(&disk, 0);
+        let rc = (v[0][0]).hypot(v[0][1]);
+        let out = retract_polygon_markers(&v, &m, r);
+        let cos = (std::f64::consts::PI / n as f64).cos();
+        for p in &out {
+            let d = p[0].hypot(p[1]);
+            assert!((d - (rc - r / cos)).abs() < 1e-12, "{d}");
+            assert!((d / (radius - r) - 1.0).abs() < 2e-4, "{d}");
+        }
+        // Markers between the vertices: on the shifted edges, at distance r inside.
+        let (v, m) = pts(&disk, 2);
+        let out = retract_polygon_markers(&v, &m, r);
+        for (b, p) in out.iter().enumerate() {
+            let k = b / 3;
+            let d = left_of(v[k], v[(k + 1) % n], *p);
+            assert!((d - r).abs() < 1e-12, "marker {b}: {d}");
+        }
+    }
+
+    #[test]
+    fn retracted_concave_star_moves_every_edge_inward() {
+        // A 5-tip star (reflex vertices at the inner radius): every marker stays inside the
+        // star and its distance to its edge(s) is r — at a reflex vertex as well — except
+        // at a tip sharper than the miter limit, which moves exactly
+        // RETRACTION_MITER_LIMIT · r.
+        let star = Polygon::star(5, 10.0, 3.0, 0.1).unwrap();
+        let (v, m) = pts(&star, 1);
+        let r = 0.4;
+        let out = retract_polygon_markers(&v, &m, r);
+        let n = v.len();
+        let (mut capped, mut reflex) = (0, 0);
+        for k in 0..n {
+            let (prev, this, next) = (v[(k + n - 1) % n], v[k], v[(k + 1) % n]);
+            let p = out[2 * k];
+            let moved = (p[0] - this[0]).hypot(p[1] - this[1]);
+            let (d1, d2) = (left_of(prev, this, p), left_of(this, next, p));
+            if (moved - RETRACTION_MITER_LIMIT * r).abs() < 1e-12 {
+                capped += 1;
+                assert!(d1 > 0.0 && d2 > 0.0 && d1 < r && d2 < r);
+            } else {
+                assert!(
+                    (d1 - r).abs() < 1e-12 && (d2 - r).abs() < 1e-12,
+                    "vertex {k}"
+                );
+            }
+            let turn = (this[0] - prev[0]) * (next[1] - this[1])
+                - (this[1] - prev[1]) * (next[0] - this[0]);
+            if turn < 0.0 {
+                // Reflex vertex (clockwise turn of the counter-clockwise outline): into the
+                // body too, towards the centre, by r / cos(turn/2).
+                reflex += 1;
+                assert!(p[0].hypot(p[1]) < this[0].hypot(this[1]));
+            }
+            let q = out[2 * k + 1];
+            assert!((left_of(this, next, q) - r).abs() < 1e-12);
+            for p in [p, q] {
+                assert!(star.contains(crate::geometry::Vec2::new(p[0], p[1])));
+            }
+        }
+        assert_eq!(reflex, 5);
+        assert_eq!(capped, 5, "the 5 tips (≈ 26°) are sharper than the limit");
+    }
+
+    #[test]
+    fn retraction_survives_a_zero_length_edge() {
+        // A unit square with its second vertex repeated: the empty edge is skipped, nothing
+        // becomes NaN and both copies of the corner move to (1 − r, r).
+        let v = [[0.0, 0.0], [1.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]];
+        let out = retract_polygon_markers(&v, &v, 0.25);
+        assert_eq!(out[0], [0.25, 0.25]);
+        assert_eq!(out[1], [0.75, 0.25]);
+        assert_eq!(out[2], [0.75, 0.25]);
+        assert_eq!(out[3], [0.75, 0.75]);
+        assert_eq!(out[4], [0.25, 0.75]);
     }
 
     #[test]

@@ -31,7 +31,10 @@ pub use forcing::{
 pub use grid::{Grid, Rows, Slab};
 pub use kernel::{DeltaKernel, Stencil1, MAX_SUPPORT};
 pub use loads::{internal_fluid_load, particle_loads, HydroLoad, LatticeScales};
-pub use markers::{closed_curve_arc_lengths, MarkerSet, ParticleMarkers};
+pub use markers::{
+    closed_curve_arc_lengths, retract_polygon_markers, MarkerSet, ParticleMarkers,
+    RETRACTION_MITER_LIMIT,
+};
 
 /// Errors of the IBM module (bad input from the caller; nothing here fails at run time
 /// otherwise).
