@@ -30,12 +30,15 @@ fn rows(dir: &std::path::Path) -> Vec<(f64, u64, f64, f64, f64)> {
 }
 
 #[test]
-fn fixed_cylinder_drag_is_within_5_percent_of_schafer_turek_at_d_over_h_20() {
+fn fixed_cylinder_drag_is_within_1_5_percent_of_schafer_turek_at_d_over_h_20() {
     // Schäfer & Turek (1996) 2D-1, Re = 20: c_D = 5.5795 (featflow reference value).
-    // At D/h = 20 the IBM's diffuse interface adds ≈ 3.6 % (D/h = 10: 9.6 %, D/h = 40: 1.7 %,
-    // first order in h); 5 % is the tolerance at this resolution. c_D = 2 F_x/(ρ U_mean² D),
-    // U_mean = 0.2 m/s, D = 0.1 m, averaged over t ∈ [15, 20] s (pressure waves of the
-    // start still ring at the 1 % level).
+    // With the markers on the surface the IBM's diffuse interface adds ≈ 3.7 % at D/h = 20
+    // (first order in h). The case retracts them 0.3 h into the cylinder (`ibm.retraction`,
+    // Breugem 2012, J. Comput. Phys. 231, 4469), which leaves −0.22 % at 40 s; this shortened
+    // run (20 s, mean over t ∈ [15, 20] s, where pressure waves of the start still ring at the
+    // 1 % level) measured −0.48 %. 1.5 % keeps a margin for that ringing and still fails
+    // without the retraction (+3.4 % over the same window). c_D = 2 F_x/(ρ U_mean² D),
+    // U_mean = 0.2 m/s, D = 0.1 m.
     let dir = run_case(
         "st20",
         "cylinder_schafer_turek.toml",
@@ -57,7 +60,7 @@ fn fixed_cylinder_drag_is_within_5_percent_of_schafer_turek_at_d_over_h_20() {
     let cd = late.iter().sum::<f64>() / late.len() as f64;
     let err = (cd / 5.5795 - 1.0).abs();
     assert!(
-        err < 0.05,
+        err < 0.015,
         "c_D = {cd:.4} ({:.2} % off 5.5795)",
         100.0 * err
     );
