@@ -345,11 +345,12 @@ fn cmd_check(world: &SimpleCommunicator, path: Option<&PathBuf>, set: &[String])
     if let Some(w) = &particles {
         print_dem(w, d.dt);
         println!(
-            "ibm             kernel {:?}, {} iteration(s), internal-fluid term {}, virtual mass C_v = {}",
+            "ibm             kernel {:?}, {} iteration(s), internal-fluid term {}, virtual mass C_v = {}, markers retracted {} h",
             case.ibm.kernel,
             case.ibm.iterations,
             if case.ibm.internal_fluid { "on" } else { "off" },
-            case.ibm.virtual_mass
+            case.ibm.virtual_mass,
+            case.ibm.retraction
         );
     }
     Ok(())
