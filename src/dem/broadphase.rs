@@ -23,6 +23,7 @@ pub struct BroadPhase {
     cell_start: Vec<usize>,
     cell_items: Vec<usize>,
     scratch: Vec<usize>,
+    pair_buf: Vec<(usize, usize)>,
     /// Cell size of the last call, m.
     pub cell_size: f64,
     /// Grid dimensions of the last call.
@@ -147,6 +148,102 @@ impl BroadPhase {
             self.scratch.sort_unstable_by_key(|&j| ids[j]);
             out.extend(self.scratch.iter().map(|&j| (i, j)));
         }
+    }
+}
+
+impl BroadPhase {
+    /// Candidate pairs `(i, j, s)` as [`BroadPhase::pairs`] in a domain periodic with
+    /// periods `lengths` (m; 0 along a non-periodic axis): box i overlaps box j shifted by
+    /// s = (k_x L_x, k_y L_y), k ∈ {−1, 0, 1}, the shift applied to the partner with the
+    /// larger id. Sorted by `(ids[i], ids[j])`.
+    ///
+    /// The periodic images of every box that can reach the hull of all boxes are added to
+    /// the cell list with their particle's id (so a particle never pairs with its own
+    /// image); of the two reports of a pair through a face (a with b's image, a's image
+    /// with b) the one whose lower-id box is the real one is kept. Every box must be
+    /// shorter than half the period along a periodic axis: then a pair overlaps through
+    /// at most one image, and the output has one entry per pair.
+    #[allow(clippy::too_many_arguments)]
+    pub fn pairs_periodic(
+        &mut self,
+        boxes: &[Aabb],
+        ids: &[u64],
+        order: &[usize],
+        sizing: &[bool],
+        lengths: Vec2,
+        mut keep: impl FnMut(usize, usize) -> bool,
+        out: &mut Vec<(usize, usize, Vec2)>,
+    ) {
+        out.clear();
+        let mut plain = std::mem::take(&mut self.pair_buf);
+        if lengths.x <= 0.0 && lengths.y <= 0.0 {
+            self.pairs(boxes, ids, order, sizing, keep, &mut plain);
+            out.extend(plain.iter().map(|&(i, j)| (i, j, Vec2::zeros())));
+            self.pair_buf = plain;
+            return;
+        }
+        let n = boxes.len();
+        let mut lo = Vec2::new(f64::INFINITY, f64::INFINITY);
+        let mut hi = Vec2::new(f64::NEG_INFINITY, f64::NEG_INFINITY);
+        for &i in order {
+            lo = lo.inf(&boxes[i].min);
+            hi = hi.sup(&boxes[i].max);
+        }
+        let ks = |l: f64| -> &'static [f64] {
+            if l > 0.0 {
+                &[-1.0, 0.0, 1.0]
+            } else {
+                &[0.0]
+            }
+        };
+        // Extended set: the real boxes, then the images (storage index, shift).
+        let mut ext_boxes = boxes.to_vec();
+        let mut ext_ids = ids.to_vec();
+        let mut ext_sizing = sizing.to_vec();
+        let mut image: Vec<(usize, Vec2)> = Vec::new();
+        let mut ext_order = Vec::with_capacity(n);
+        for &i in order {
+            ext_order.push(i);
+            for &kx in ks(lengths.x) {
+                for &ky in ks(lengths.y) {
+                    if kx == 0.0 && ky == 0.0 {
+                        continue;
+                    }
+                    let s = Vec2::new(kx * lengths.x, ky * lengths.y);
+                    let b = Aabb {
+                        min: boxes[i].min + s,
+                        max: boxes[i].max + s,
+                    };
+                    if b.min.x <= hi.x && b.max.x >= lo.x && b.min.y <= hi.y && b.max.y >= lo.y {
+                        ext_order.push(n + image.len());
+                        image.push((i, s));
+                        ext_boxes.push(b);
+                        ext_ids.push(ids[i]);
+                        ext_sizing.push(sizing[i]);
+                    }
+                }
+            }
+        }
+        let real = |k: usize| {
+            if k < n {
+                (k, Vec2::zeros())
+            } else {
+                image[k - n]
+            }
+        };
+        self.pairs(
+            &ext_boxes,
+            &ext_ids,
+            &ext_order,
+            &ext_sizing,
+            |a, b| a < n && keep(a, real(b).0),
+            &mut plain,
+        );
+        out.extend(plain.iter().map(|&(a, b)| {
+            let (j, s) = real(b);
+            (a, j, s)
+        }));
+        self.pair_buf = plain;
     }
 }
 

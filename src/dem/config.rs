@@ -212,6 +212,7 @@ impl DemSection {
                 left: self.walls.left,
                 right: self.walls.right,
             },
+            periodic: Default::default(),
             n_sub: match self.n_sub {
                 NSubSpec::Fixed(n) => Some(n),
                 NSubSpec::Auto => None,

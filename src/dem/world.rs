@@ -234,6 +234,83 @@ impl Walls {
     }
 }
 
+/// Which pairs of opposite sides are periodic. A periodic side is no wall: a particle whose
+/// centroid leaves through it re-enters through the opposite side (its position is wrapped
+/// into [min, max) after every drift, see [`Periodic::wrap`]), and two particles interact
+/// through the face by the shortest periodic image (a shift of ±L_x, ±L_y applied to the
+/// partner with the larger id; the pair's force, potential and history are those of the
+/// shifted geometry). A particle's box must be shorter than half the periodic length, so
+/// the image of a pair is unique.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Periodic {
+    /// Left and right sides periodic (period L_x = max.x − min.x).
+    pub x: bool,
+    /// Bottom and top sides periodic (period L_y = max.y − min.y).
+    pub y: bool,
+}
+
+impl Periodic {
+    /// Whether any side is periodic.
+    pub fn any(&self) -> bool {
+        self.x || self.y
+    }
+
+    /// The periods (L_x, L_y) of domain `d`, m; 0 along a non-periodic axis.
+    pub fn lengths(&self, d: &Domain) -> Vec2 {
+        Vec2::new(
+            if self.x { d.max.x - d.min.x } else { 0.0 },
+            if self.y { d.max.y - d.min.y } else { 0.0 },
+        )
+    }
+
+    /// `x` wrapped into [min, max) along the periodic axes: x ± L once when it lies outside
+    /// (a particle crosses at most one period per drift). The same arithmetic on every rank
+    /// (only the owner wraps; ghosts copy its result). If x + L rounds onto max, min is
+    /// taken (an error of one rounding).
+    pub fn wrap(&self, d: &Domain, x: Vec2) -> Vec2 {
+        let l = self.lengths(d);
+        let one = |v: f64, lo: f64, hi: f64, l: f64| {
+            if v < lo {
+                let w = v + l;
+                if w >= hi {
+                    lo
+                } else {
+                    w
+                }
+            } else if v >= hi {
+                let w = v - l;
+                if w < lo {
+                    lo
+                } else {
+                    w
+                }
+            } else {
+                v
+            }
+        };
+        Vec2::new(
+            if self.x {
+                one(x.x, d.min.x, d.max.x, l.x)
+            } else {
+                x.x
+            },
+            if self.y {
+                one(x.y, d.min.y, d.max.y, l.y)
+            } else {
+                x.y
+            },
+        )
+    }
+
+    /// The minimum image of the displacement `r` (m): r − L round(r / L) along the
+    /// periodic axes.
+    pub fn min_image(&self, d: &Domain, r: Vec2) -> Vec2 {
+        let l = self.lengths(d);
+        let one = |v: f64, l: f64| if l > 0.0 { v - l * (v / l).round() } else { v };
+        Vec2::new(one(r.x, l.x), one(r.y, l.y))
+    }
+}
+
 /// All settings of the DEM (built from the `[dem]` case section by
 /// [`crate::dem::config::DemSection::settings`]).
 #[derive(Debug, Clone, PartialEq)]
@@ -248,6 +325,8 @@ pub struct DemSettings {
     pub domain: Domain,
     /// Solid sides.
     pub walls: Walls,
+    /// Periodic sides (never walls; see [`Periodic`]).
+    pub periodic: Periodic,
     /// Sub-cycles per outer step; `None` = automatic from [`critical_time_step`].
     pub n_sub: Option<usize>,
     /// Safety factor of the automatic time step (default 0.1).
@@ -263,6 +342,7 @@ impl DemSettings {
             fluid_density: 0.0,
             domain,
             walls: Walls::none(),
+            periodic: Periodic::default(),
             n_sub: None,
             dt_safety: DEFAULT_SAFETY,
         }
@@ -299,6 +379,10 @@ impl DemSettings {
         }
         if self.n_sub == Some(0) {
             return bad("dem.n_sub must be >= 1 or \"auto\"");
+        }
+        let (w, per) = (self.walls, self.periodic);
+        if (per.x && (w.left || w.right)) || (per.y && (w.bottom || w.top)) {
+            return bad("dem.walls: a periodic side cannot be a wall");
         }
         Ok(())
     }
@@ -391,7 +475,8 @@ pub struct DemWorld {
     pair_history: ContactHistory,
     wall_history: ContactHistory,
     broad: BroadPhase,
-    pairs: Vec<(usize, usize)>,
+    /// Candidate pairs of the last evaluation (storage indices, shift of the second, m).
+    pairs: Vec<(usize, usize, Vec2)>,
     potential: f64,
     forces_valid: bool,
     time: f64,
@@ -431,9 +516,59 @@ impl DemWorld {
         &self.settings
     }
 
+    /// Make the sides of `periodic` periodic (see [`Periodic`]): their walls are removed,
+    /// every particle's centroid is wrapped into the domain. Fails if a particle's box is
+    /// not shorter than half a period. Invalidates the cached forces.
+    pub fn set_periodic(&mut self, periodic: Periodic) -> Result<(), DemError> {
+        let w = &mut self.settings.walls;
+        if periodic.x {
+            (w.left, w.right) = (false, false);
+        }
+        if periodic.y {
+            (w.bottom, w.top) = (false, false);
+        }
+        self.settings.periodic = periodic;
+        self.settings.validate()?;
+        let (d, per) = (self.settings.domain, periodic);
+        for p in self.store.as_mut_slice() {
+            p.pos = per.wrap(&d, p.pos);
+            p.update_geometry();
+        }
+        for p in self.store.as_slice() {
+            self.check_periodic_size(p)?;
+        }
+        self.forces_valid = false;
+        Ok(())
+    }
+
+    /// `x` (m) wrapped into the domain along the periodic axes ([`Periodic::wrap`]).
+    pub fn wrap(&self, x: Vec2) -> Vec2 {
+        self.settings.periodic.wrap(&self.settings.domain, x)
+    }
+
+    /// The minimum image of a displacement `r` (m) ([`Periodic::min_image`]).
+    pub fn min_image(&self, r: Vec2) -> Vec2 {
+        self.settings.periodic.min_image(&self.settings.domain, r)
+    }
+
+    fn check_periodic_size(&self, p: &Particle) -> Result<(), DemError> {
+        let l = self.settings.periodic.lengths(&self.settings.domain);
+        let e = p.aabb.max - p.aabb.min;
+        if (l.x > 0.0 && 2.0 * e.x >= l.x) || (l.y > 0.0 && 2.0 * e.y >= l.y) {
+            return Err(DemError::InvalidParameter(format!(
+                "particle {} ({:.3e} x {:.3e} m) is not shorter than half the periodic \
+                 length ({:.3e}, {:.3e}) m",
+                p.id, e.x, e.y, l.x, l.y
+            )));
+        }
+        Ok(())
+    }
+
     /// Add a particle (its id must be new). Invalidates the cached forces.
     pub fn add(&mut self, mut p: Particle) -> Result<(), DemError> {
+        p.pos = self.wrap(p.pos);
         p.update_geometry();
+        self.check_periodic_size(&p)?;
         self.store.insert(p)?;
         self.forces_valid = false;
         Ok(())
@@ -588,12 +723,18 @@ impl DemWorld {
         let sizing: Vec<bool> = ps.iter().map(|p| !p.fixed).collect();
         let keep = |i: usize, j: usize| !(ps[i].fixed && ps[j].fixed);
         let mut pairs = Vec::new();
+        let lengths = self.settings.periodic.lengths(&self.settings.domain);
         self.broad
-            .pairs(&boxes, &ids, &order, &sizing, keep, &mut pairs);
-        for (i, j) in pairs {
-            if crate::geometry::polygon_gap(&ps[i].world_vertices, &ps[j].world_vertices)
-                <= 2.0 * skin
-            {
+            .pairs_periodic(&boxes, &ids, &order, &sizing, lengths, keep, &mut pairs);
+        for (i, j, shift) in pairs {
+            let shifted: Vec<Vec2>;
+            let vb = if shift == Vec2::zeros() {
+                &ps[j].world_vertices
+            } else {
+                shifted = ps[j].world_vertices.iter().map(|v| v + shift).collect();
+                &shifted
+            };
+            if crate::geometry::polygon_gap(&ps[i].world_vertices, vb) <= 2.0 * skin {
                 active[i] = true;
                 active[j] = true;
             }
@@ -866,14 +1007,19 @@ impl DemWorld {
         }
     }
 
-    /// Drift: x += dt V, θ += dt ω for the mobile particles; refresh world vertices and AABBs.
+    /// Drift: x += dt V, θ += dt ω for the mobile particles, x wrapped into the domain along
+    /// periodic axes ([`Periodic::wrap`]); refresh world vertices and AABBs.
     pub fn drift(&mut self, dt: f64) {
         let mask = self.mask.as_deref();
+        let (d, per) = (self.settings.domain, self.settings.periodic);
         for (i, p) in self.store.as_mut_slice().iter_mut().enumerate() {
             if !p.is_mobile() || mask.is_some_and(|m| !m[i]) {
                 continue;
             }
             p.pos += p.vel * dt;
+            if per.any() {
+                p.pos = per.wrap(&d, p.pos);
+            }
             p.theta += p.omega * dt;
             p.update_geometry();
         }
@@ -940,8 +1086,8 @@ impl DemWorld {
                     continue;
                 }
                 let key = (p.id, WALL_KEY_BASE + side.index());
-                let old = self.wall_history.get(key);
-                let states = contact_regions(&cp, p, None, &regions, old, dt, &mut |c| {
+                let old = self.remapped(self.wall_history.get(key), p.pos);
+                let states = contact_regions(&cp, p, None, &regions, &old, dt, &mut |c| {
                     acc[i].force += c.force_a;
                     acc[i].torque += c.torque_a;
                     potential += c.potential;
@@ -962,23 +1108,40 @@ impl DemWorld {
                 && (a.role == Role::Owned || b.role == Role::Owned)
                 && mask.map_or(true, |m| m[i] && m[j])
         };
-        self.broad
-            .pairs(&boxes, &ids, &order, &sizing, keep, &mut self.pairs);
+        let lengths = self.settings.periodic.lengths(&self.settings.domain);
+        self.broad.pairs_periodic(
+            &boxes,
+            &ids,
+            &order,
+            &sizing,
+            lengths,
+            keep,
+            &mut self.pairs,
+        );
         stats.candidate_pairs = self.pairs.len();
         let mut new_pairs = ContactHistory::new();
-        for &(i, j) in &self.pairs {
-            let (a, b) = (&ps[i], &ps[j]);
+        for &(i, j, shift) in &self.pairs {
+            let a = &ps[i];
+            // Through a periodic face: b's image next to a (the pair's geometry, force and
+            // history are those of the shifted pair).
+            let shifted;
+            let b = if shift == Vec2::zeros() {
+                &ps[j]
+            } else {
+                shifted = shifted_copy(&ps[j], shift);
+                &shifted
+            };
             let regions = polygon_overlaps(&a.world_vertices, &b.world_vertices);
             if regions.is_empty() {
                 continue;
             }
             let key = (a.id, b.id);
-            let old = self.pair_history.get(key);
+            let old = self.remapped(self.pair_history.get(key), a.pos);
             let mut fa = Vec2::zeros();
             let mut ta = 0.0;
             let mut fb = Vec2::zeros();
             let mut tb = 0.0;
-            let states = contact_regions(&cp, a, Some(b), &regions, old, dt, &mut |c| {
+            let states = contact_regions(&cp, a, Some(b), &regions, &old, dt, &mut |c| {
                 fa += c.force_a;
                 ta += c.torque_a;
                 fb -= c.force_a;
@@ -1099,6 +1262,39 @@ impl DemWorld {
         }
         Ok(())
     }
+}
+
+impl DemWorld {
+    /// The stored contact states `old` with their points moved to the periodic image
+    /// nearest `center` (the centroid of the pair's lower-id particle): when that particle
+    /// has been wrapped since the last evaluation, the pair's geometry moved by a period and
+    /// the history must follow it to be matched. `old` itself without periodic sides.
+    fn remapped<'a>(
+        &self,
+        old: &'a [ContactState],
+        center: Vec2,
+    ) -> std::borrow::Cow<'a, [ContactState]> {
+        if !self.settings.periodic.any() || old.is_empty() {
+            return std::borrow::Cow::Borrowed(old);
+        }
+        let mut v = old.to_vec();
+        for s in &mut v {
+            s.point = center + self.min_image(s.point - center);
+        }
+        std::borrow::Cow::Owned(v)
+    }
+}
+
+/// A copy of `p` translated by `shift` m (its periodic image; position, vertices and box).
+fn shifted_copy(p: &Particle, shift: Vec2) -> Particle {
+    let mut q = p.clone();
+    q.pos += shift;
+    for v in &mut q.world_vertices {
+        *v += shift;
+    }
+    q.aabb.min += shift;
+    q.aabb.max += shift;
+    q
 }
 
 /// Result of one contact region, passed to the accumulator.
