@@ -133,6 +133,8 @@ pub struct ParticleExchange {
     reach: f64,
     min_skin: f64,
     skin: f64,
+    /// Period along y, m (0: not periodic): regions and boxes meet modulo it.
+    period_y: f64,
     /// Static data (shape, mass, flags) of every particle, to build ghosts and migrants.
     prototypes: HashMap<u64, Particle>,
     /// Ranks that hold ghosts of particles owned here, with those ids (id order).
@@ -167,12 +169,15 @@ impl ParticleExchange {
             .iter()
             .map(|p| (p.id, p.clone()))
             .collect();
+        let settings = world.settings();
+        let period_y = settings.periodic.lengths(&settings.domain).y;
         Self {
             slabs,
             rank,
             reach,
             min_skin,
             skin: min_skin,
+            period_y,
             prototypes,
             send_to: Vec::new(),
             recv_from: Vec::new(),
@@ -275,8 +280,10 @@ impl ParticleExchange {
             red[size + o] = red[size + o].max(p.aabb.max.y);
             red[2 * size] = red[2 * size].max(p.vel.norm() + p.omega.abs() * p.radius);
             if let Some(a) = anchors.get(id) {
-                let moved =
-                    (p.pos.x - a[0]).hypot(p.pos.y - a[1]) + (p.theta - a[2]).abs() * p.radius;
+                // Across a periodic side the centroid was wrapped: its true displacement
+                // is the minimum image.
+                let d = world.min_image(p.pos - crate::geometry::Vec2::new(a[0], a[1]));
+                let moved = d.x.hypot(d.y) + (p.theta - a[2]).abs() * p.radius;
                 red[2 * size + 1] = red[2 * size + 1].max(moved / self.skin);
             }
         }
@@ -300,10 +307,11 @@ impl ParticleExchange {
                 )
             })
             .collect();
+        let period = self.period_y;
         let dests = |p: &Particle, owner: usize| -> Vec<usize> {
             let (lo, hi) = (p.aabb.min.y - s, p.aabb.max.y + s);
             (0..size)
-                .filter(|&r| r != owner && regions[r].0 <= hi && lo <= regions[r].1)
+                .filter(|&r| r != owner && meets(regions[r], (lo, hi), period))
                 .collect()
         };
 
@@ -588,6 +596,18 @@ impl ParticleExchange {
     }
 }
 
+/// Whether the intervals `a` and `b` (m) overlap, modulo `period` m when it is > 0 (a
+/// periodic y: a particle box near y = 0 meets the region of a slab at the top). Images
+/// up to two periods away are tried, enough for boxes and regions shorter than 3 periods.
+fn meets(a: (f64, f64), b: (f64, f64), period: f64) -> bool {
+    let hit = |k: f64| a.0 <= b.1 + k * period && b.0 + k * period <= a.1;
+    if period > 0.0 {
+        [-2.0, -1.0, 0.0, 1.0, 2.0].into_iter().any(hit)
+    } else {
+        hit(0.0)
+    }
+}
+
 /// Ids of the particles of `world` with `role`, increasing.
 fn ids_with_role(world: &DemWorld, role: Role) -> Vec<u64> {
     let mut v: Vec<u64> = world
@@ -688,5 +708,15 @@ mod tests {
         assert_eq!(s.owner_of(5.0), 2);
         assert_eq!(s.owner_of(-1.0), 0);
         assert_eq!(SlabBounds::uniform(0.0, 1.0, 1).owner_of(0.7), 0);
+    }
+
+    #[test]
+    fn intervals_meet_across_a_period() {
+        assert!(meets((0.0, 0.4), (0.3, 0.5), 0.0));
+        assert!(!meets((0.0, 0.4), (0.9, 1.1), 0.0));
+        // Period 1: [0.9, 1.1] is [−0.1, 0.1] too, and [−0.1, 0.05] reaches 0.95.
+        assert!(meets((0.0, 0.4), (0.9, 1.1), 1.0));
+        assert!(meets((0.7, 1.0), (-0.1, 0.05), 1.0));
+        assert!(!meets((0.2, 0.8), (0.85, 1.15), 1.0));
     }
 }
