@@ -706,15 +706,6 @@ impl Case {
                     .into(),
             });
         }
-        if !self.particles.is_empty()
-            && (self.boundary.left_is_periodic() || self.boundary.bottom_is_periodic())
-        {
-            return Err(bad(
-                "boundary",
-                "periodic",
-                "particles with periodic sides are not supported yet (the DEM walls are the domain sides)",
-            ));
-        }
         if !(self.ibm.marker_spacing.is_finite() && self.ibm.marker_spacing > 0.0) {
             return Err(bad(
                 "ibm.marker_spacing",

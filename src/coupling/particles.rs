@@ -45,8 +45,10 @@ pub enum ParticleError {
 }
 
 /// Build the DEM world of a case: domain [0, lx] × [0, ly], walls on the non-periodic sides
-/// unless `[dem] walls` says otherwise, buoyancy with the fluid density. Rejects particles
-/// outside the domain and particles that overlap at the start.
+/// unless `[dem] walls` says otherwise, periodic sides where the lattice is periodic
+/// (never walls: a particle leaving through one re-enters through the other, see
+/// [`dem::Periodic`]), buoyancy with the fluid density. Rejects particles outside the
+/// domain (beyond a wall) and particles that overlap at the start.
 pub fn build_world(case: &Case) -> Result<DemWorld, ParticleError> {
     let section = case.dem.clone().ok_or_else(|| {
         ParticleError::Setup("case key `dem`: missing (needed with [[particles]])".into())
@@ -69,19 +71,31 @@ pub fn build_world(case: &Case) -> Result<DemWorld, ParticleError> {
             }
             other => ParticleError::Setup(format!("case key `particles`: {other}")),
         })?;
+    let mut world = world;
+    let periodic = dem::Periodic {
+        x: case.boundary.left_is_periodic(),
+        y: case.boundary.bottom_is_periodic(),
+    };
+    if periodic.any() {
+        world
+            .set_periodic(periodic)
+            .map_err(|e| ParticleError::Setup(format!("case key `particles`: {e}")))?;
+    }
     check_placement(&world, case)?;
     Ok(world)
 }
 
-/// Every vertex inside the domain, and no two particles overlapping at the start.
+/// Every vertex inside the domain (a periodic side may be crossed), and no two particles
+/// overlapping at the start (through a periodic face too).
 fn check_placement(world: &DemWorld, case: &Case) -> Result<(), ParticleError> {
     let ps = world.store().as_slice();
     let (lx, ly) = (case.domain.lx, case.domain.ly);
+    let per = world.settings().periodic;
     for p in ps {
         if let Some(v) = p
             .world_vertices
             .iter()
-            .find(|v| v.x < 0.0 || v.x > lx || v.y < 0.0 || v.y > ly)
+            .find(|v| (!per.x && (v.x < 0.0 || v.x > lx)) || (!per.y && (v.y < 0.0 || v.y > ly)))
         {
             return Err(ParticleError::Setup(format!(
                 "case key `particles`: particle {} reaches outside the domain at ({:.6e}, {:.6e}) m",
@@ -91,9 +105,15 @@ fn check_placement(world: &DemWorld, case: &Case) -> Result<(), ParticleError> {
     }
     for (i, a) in ps.iter().enumerate() {
         for b in &ps[i + 1..] {
-            if a.aabb.overlaps(&b.aabb)
-                && !crate::geometry::polygon_overlaps(&a.world_vertices, &b.world_vertices)
-                    .is_empty()
+            // b's image nearest a (b itself without periodic sides).
+            let shift = world.min_image(b.pos - a.pos) - (b.pos - a.pos);
+            let bv: Vec<Vec2> = b.world_vertices.iter().map(|v| v + shift).collect();
+            let bb = crate::dem::Aabb {
+                min: b.aabb.min + shift,
+                max: b.aabb.max + shift,
+            };
+            if a.aabb.overlaps(&bb)
+                && !crate::geometry::polygon_overlaps(&a.world_vertices, &bv).is_empty()
             {
                 let (lo, hi) = (a.id.min(b.id), a.id.max(b.id));
                 return Err(ParticleError::Setup(format!(
@@ -335,16 +355,52 @@ impl ParticleCoupling {
         let nx = self.grid.nx as f64;
         let (y0, ny) = (decomp.y0 as f64, decomp.ny as f64);
         for p in self.world.store().as_slice() {
-            let lo = (p.aabb.min.y / self.h - pad - y0).floor().max(0.0);
-            let hi = (p.aabb.max.y / self.h + pad - y0).ceil().min(ny - 1.0);
-            if hi < lo {
-                continue;
+            // Across a periodic side the box's image covers the cells on the other side.
+            for (_, b) in self.images(&p.aabb, pad * self.h) {
+                let lo = (b.min.y / self.h - pad - y0).floor().max(0.0);
+                let hi = (b.max.y / self.h + pad - y0).ceil().min(ny - 1.0);
+                if hi < lo {
+                    continue;
+                }
+                let x0 = (b.min.x / self.h - pad).floor().max(0.0) as usize;
+                let x1 = (b.max.x / self.h + pad).ceil().min(nx) as usize;
+                out.add_box(lo as usize, hi as usize + 1, x0, x1);
             }
-            let x0 = (p.aabb.min.x / self.h - pad).floor().max(0.0) as usize;
-            let x1 = (p.aabb.max.x / self.h + pad).ceil().min(nx) as usize;
-            out.add_box(lo as usize, hi as usize + 1, x0, x1);
         }
         out.finish(decomp.ny);
+    }
+
+    /// The periodic images (shift, shifted box) of box `b` (m) that, widened by `pad` m,
+    /// meet the lattice [0, nx h) × [0, ny h): `b` itself first, then its shifts by (k_x n_x h, k_y n_y h),
+    /// k ∈ {−1, 0, 1}, along the periodic axes (a particle straddling a periodic face reads
+    /// and forces the cells on both sides; the DEM keeps its centroid in the lattice).
+    fn images(&self, b: &crate::dem::Aabb, pad: f64) -> Vec<(Vec2, crate::dem::Aabb)> {
+        let len = Vec2::new(self.grid.nx as f64 * self.h, self.grid.ny as f64 * self.h);
+        let ks = |periodic: bool| {
+            if periodic {
+                vec![0.0, -1.0, 1.0]
+            } else {
+                vec![0.0]
+            }
+        };
+        let mut out = Vec::with_capacity(1);
+        for ky in ks(self.grid.periodic_y) {
+            for kx in ks(self.grid.periodic_x) {
+                let s = Vec2::new(kx * len.x, ky * len.y);
+                let i = crate::dem::Aabb {
+                    min: b.min + s,
+                    max: b.max + s,
+                };
+                let meets = i.min.x - pad < len.x
+                    && i.max.x + pad > 0.0
+                    && i.min.y - pad < len.y
+                    && i.max.y + pad > 0.0;
+                if (kx == 0.0 && ky == 0.0) || meets {
+                    out.push((s, i));
+                }
+            }
+        }
+        out
     }
 
     /// Follow a new row split of the lattice (same ranks): the particles whose centroid
@@ -540,114 +596,125 @@ impl ParticleCoupling {
         let mut out: Vec<Vec<f64>> = vec![Vec::new(); decomp.size];
         let (mut node_in, mut xs): (Vec<bool>, Vec<f64>) = (Vec::new(), Vec::new());
         let (mut vertex_cell, mut strip): (Vec<bool>, Vec<Vec2>) = (Vec::new(), Vec::new());
+        let mut shifted: Vec<Vec2> = Vec::new();
         for id in &self.local_ids {
             let p = self.world.particle(*id).expect("id from the store");
             let dest = self.owner_of(*id);
-            let xc = p.pos / h;
-            let (lo, hi) = (p.aabb.min / h, p.aabb.max / h);
-            let (i0, i1) = (
-                (lo.x.floor().max(0.0)) as usize,
-                (hi.x.floor() as usize).min(nx - 1),
-            );
-            let (j0, j1) = (
-                (lo.y.floor().max(0.0) as usize).max(y0),
-                (hi.y.floor() as usize + 1).min(y1),
-            );
-            if j1 <= j0 {
-                continue;
-            }
-            // Which grid nodes (corners of the cells) lie inside the polygon: one scan line
-            // per node row (crossing parity), instead of a point-in-polygon test per corner.
-            let ncol = i1 + 2 - i0;
-            node_in.clear();
-            node_in.resize((j1 + 1 - j0) * ncol, false);
-            let wv = &p.world_vertices;
-            for (jr, j) in (j0..=j1).enumerate() {
-                let y = j as f64 * h;
-                xs.clear();
-                for k in 0..wv.len() {
-                    let (a, b) = (wv[k], wv[(k + 1) % wv.len()]);
-                    if (a.y > y) != (b.y > y) {
-                        xs.push(a.x + (y - a.y) * (b.x - a.x) / (b.y - a.y));
-                    }
+            // Across a periodic side, the image of the particle holds the cells there
+            // (each lattice cell lies in one image: particles are shorter than half a period).
+            for (shift, b) in self.images(&p.aabb, 0.0) {
+                let wv: &[Vec2] = if shift == Vec2::zeros() {
+                    &p.world_vertices
+                } else {
+                    shifted.clear();
+                    shifted.extend(p.world_vertices.iter().map(|v| v + shift));
+                    &shifted
+                };
+                let xc = (p.pos + shift) / h;
+                let (lo, hi) = (b.min / h, b.max / h);
+                let (i0, i1) = (
+                    (lo.x.floor().max(0.0)) as usize,
+                    (hi.x.floor() as usize).min(nx - 1),
+                );
+                let (j0, j1) = (
+                    (lo.y.floor().max(0.0) as usize).max(y0),
+                    (hi.y.floor() as usize + 1).min(y1),
+                );
+                if j1 <= j0 {
+                    continue;
                 }
-                xs.sort_by(|a, b| a.partial_cmp(b).expect("finite vertices"));
-                let mut c = 0;
-                for ic in 0..ncol {
-                    let x = (i0 + ic) as f64 * h;
-                    while c < xs.len() && xs[c] < x {
-                        c += 1;
-                    }
-                    node_in[jr * ncol + ic] = c % 2 == 1;
-                }
-            }
-            // Cells holding a vertex (those are cut even if all four corners agree).
-            vertex_cell.clear();
-            vertex_cell.resize((j1 - j0) * ncol, false);
-            for v in wv {
-                let (ci, cj) = ((v.x / h).floor(), (v.y / h).floor());
-                if ci >= i0 as f64 && ci <= i1 as f64 && cj >= j0 as f64 && cj < j1 as f64 {
-                    vertex_cell[(cj as usize - j0) * ncol + (ci as usize - i0)] = true;
-                }
-            }
-            for j in j0..j1 {
-                let (mut mx, mut my, mut l) = (0.0, 0.0, 0.0);
-                let jr = j - j0;
-                // The polygon clipped to this row's strip, made when a cut cell needs it.
-                let mut strip_ready = false;
-                for i in i0..=i1 {
-                    let (x, y) = (i as f64 * h, j as f64 * h);
-                    let ic = i - i0;
-                    let corners_in = [
-                        node_in[jr * ncol + ic],
-                        node_in[jr * ncol + ic + 1],
-                        node_in[(jr + 1) * ncol + ic + 1],
-                        node_in[(jr + 1) * ncol + ic],
-                    ]
-                    .iter()
-                    .filter(|b| **b)
-                    .count();
-                    let vertex_in = vertex_cell[jr * ncol + ic];
-                    let phi = if !vertex_in && corners_in == 4 {
-                        1.0
-                    } else if !vertex_in && corners_in == 0 {
-                        0.0
-                    } else {
-                        if !strip_ready {
-                            crate::geometry::clip_half_plane(wv, 1, y, false, &mut self.clip_a);
-                            crate::geometry::clip_half_plane(
-                                &self.clip_a,
-                                1,
-                                y + h,
-                                true,
-                                &mut strip,
-                            );
-                            strip_ready = true;
+                // Which grid nodes (corners of the cells) lie inside the polygon: one scan line
+                // per node row (crossing parity), instead of a point-in-polygon test per corner.
+                let ncol = i1 + 2 - i0;
+                node_in.clear();
+                node_in.resize((j1 + 1 - j0) * ncol, false);
+                for (jr, j) in (j0..=j1).enumerate() {
+                    let y = j as f64 * h;
+                    xs.clear();
+                    for k in 0..wv.len() {
+                        let (a, b) = (wv[k], wv[(k + 1) % wv.len()]);
+                        if (a.y > y) != (b.y > y) {
+                            xs.push(a.x + (y - a.y) * (b.x - a.x) / (b.y - a.y));
                         }
-                        crate::geometry::clipped_area_in_x(
-                            &strip,
-                            x,
-                            x + h,
-                            &mut self.clip_a,
-                            &mut self.clip_b,
-                        ) / (h * h)
-                    };
-                    if phi == 0.0 {
-                        continue;
                     }
-                    let c = (j - y0) * nx + i;
-                    let cw = c + self.halo * nx;
-                    let r2 = 2.0 * self.win_rho[cw];
-                    let (ux, uy) = (
-                        self.win_ux[cw] + force.0[c] / r2,
-                        self.win_uy[cw] + force.1[c] / r2,
-                    );
-                    let (rx, ry) = (i as f64 + 0.5 - xc.x, j as f64 + 0.5 - xc.y);
-                    mx += phi * ux;
-                    my += phi * uy;
-                    l += phi * (rx * uy - ry * ux);
+                    xs.sort_by(|a, b| a.partial_cmp(b).expect("finite vertices"));
+                    let mut c = 0;
+                    for ic in 0..ncol {
+                        let x = (i0 + ic) as f64 * h;
+                        while c < xs.len() && xs[c] < x {
+                            c += 1;
+                        }
+                        node_in[jr * ncol + ic] = c % 2 == 1;
+                    }
                 }
-                out[dest].extend_from_slice(&[*id as f64, j as f64, mx, my, l]);
+                // Cells holding a vertex (those are cut even if all four corners agree).
+                vertex_cell.clear();
+                vertex_cell.resize((j1 - j0) * ncol, false);
+                for v in wv {
+                    let (ci, cj) = ((v.x / h).floor(), (v.y / h).floor());
+                    if ci >= i0 as f64 && ci <= i1 as f64 && cj >= j0 as f64 && cj < j1 as f64 {
+                        vertex_cell[(cj as usize - j0) * ncol + (ci as usize - i0)] = true;
+                    }
+                }
+                for j in j0..j1 {
+                    let (mut mx, mut my, mut l) = (0.0, 0.0, 0.0);
+                    let jr = j - j0;
+                    // The polygon clipped to this row's strip, made when a cut cell needs it.
+                    let mut strip_ready = false;
+                    for i in i0..=i1 {
+                        let (x, y) = (i as f64 * h, j as f64 * h);
+                        let ic = i - i0;
+                        let corners_in = [
+                            node_in[jr * ncol + ic],
+                            node_in[jr * ncol + ic + 1],
+                            node_in[(jr + 1) * ncol + ic + 1],
+                            node_in[(jr + 1) * ncol + ic],
+                        ]
+                        .iter()
+                        .filter(|b| **b)
+                        .count();
+                        let vertex_in = vertex_cell[jr * ncol + ic];
+                        let phi = if !vertex_in && corners_in == 4 {
+                            1.0
+                        } else if !vertex_in && corners_in == 0 {
+                            0.0
+                        } else {
+                            if !strip_ready {
+                                crate::geometry::clip_half_plane(wv, 1, y, false, &mut self.clip_a);
+                                crate::geometry::clip_half_plane(
+                                    &self.clip_a,
+                                    1,
+                                    y + h,
+                                    true,
+                                    &mut strip,
+                                );
+                                strip_ready = true;
+                            }
+                            crate::geometry::clipped_area_in_x(
+                                &strip,
+                                x,
+                                x + h,
+                                &mut self.clip_a,
+                                &mut self.clip_b,
+                            ) / (h * h)
+                        };
+                        if phi == 0.0 {
+                            continue;
+                        }
+                        let c = (j - y0) * nx + i;
+                        let cw = c + self.halo * nx;
+                        let r2 = 2.0 * self.win_rho[cw];
+                        let (ux, uy) = (
+                            self.win_ux[cw] + force.0[c] / r2,
+                            self.win_uy[cw] + force.1[c] / r2,
+                        );
+                        let (rx, ry) = (i as f64 + 0.5 - xc.x, j as f64 + 0.5 - xc.y);
+                        mx += phi * ux;
+                        my += phi * uy;
+                        l += phi * (rx * uy - ry * ux);
+                    }
+                    out[dest].extend_from_slice(&[*id as f64, j as f64, mx, my, l]);
+                }
             }
         }
         out

@@ -903,9 +903,13 @@ pub fn guard_hit(w: &crate::dem::DemWorld, case: &Case) -> Option<GuardHit> {
         .filter(|p| p.role == crate::dem::Role::Owned)
         .collect();
     ps.sort_by_key(|p| p.id);
+    // A periodic side is no boundary: the DEM wraps centroids across it.
+    let per = w.settings().periodic;
     for p in &ps {
         let x = p.pos;
-        if !(x.x.is_finite() && x.y.is_finite()) || x.x < 0.0 || x.x > lx || x.y < 0.0 || x.y > ly {
+        let out_x = !per.x && (x.x < 0.0 || x.x > lx);
+        let out_y = !per.y && (x.y < 0.0 || x.y > ly);
+        if !(x.x.is_finite() && x.y.is_finite()) || out_x || out_y {
             return Some(GuardHit {
                 kind: 0,
                 a: p.id,

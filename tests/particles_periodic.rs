@@ -1,0 +1,152 @@
+//! Particles with a periodic bottom/top (issue #5): real `mpirun` runs of a narrow, tall
+//! box (walls left and right, periodic in y) in which a falling disk leaves through the
+//! bottom face and re-enters at the top. The periodic face is also the face between the
+//! last rank and rank 0, so the disk migrates from rank 0 to the last rank with its
+//! history, and while it straddles the face it is a ghost on the other side, its
+//! markers' stencils and inside-fluid cells wrap into the top rows. `particles.csv` is
+//! byte-identical and the fields are bit-identical on 1, 2 and 3 ranks.
+
+mod common;
+use common::*;
+
+/// 30 × 60 cells of 0.1 mm, walls left/right, periodic bottom/top; a disk (5 cells radius)
+/// 0.8 mm above the bottom moving down at 3 cm/s, and a pentagon higher up, both falling.
+const PERIODIC_FALL: &str = r#"
+name = "periodic_fall"
+[domain]
+lx = 0.003
+ly = 0.006
+h = 1.0e-4
+[fluid]
+rho = 1000.0
+nu = 1.0e-5
+tau = 0.8
+[boundary]
+left = { type = "wall" }
+right = { type = "wall" }
+bottom = { type = "periodic" }
+top = { type = "periodic" }
+[time]
+end = 0.04
+[output]
+interval = 0.04
+particle_interval = 0.001
+[checkpoint]
+interval = 0
+at_end = false
+[ibm]
+kernel = "roma3"
+[dem]
+contact_law = "hertz"
+kn = 1.0e7
+kt = 1.0e6
+friction = 0.3
+restitution = 0.5
+gravity = [0.0, -9.81]
+[[particles]]
+id = 1
+shape = { kind = "disk", radius = 0.0005, sides = 16 }
+position = [0.0012, 0.0008]
+velocity = [0.0, -0.03]
+density = 3000.0
+[[particles]]
+id = 2
+shape = { kind = "regular", sides = 5, radius = 0.0005 }
+position = [0.0019, 0.0036]
+angle = 0.2
+density = 2500.0
+"#;
+
+/// Run the case on `ranks` ranks with overrides; (particles.csv, last fields).
+fn run(tag: &str, sets: &[&str], ranks: usize) -> (String, Snapshot) {
+    let dir = scratch(&format!("{tag}-{ranks}r"));
+    let case = dir.join("case.toml");
+    std::fs::write(&case, PERIODIC_FALL).unwrap();
+    let out = dir.join("out");
+    let mut args: Vec<String> = vec![
+        "run".into(),
+        case.to_str().unwrap().into(),
+        "--out".into(),
+        out.to_str().unwrap().into(),
+    ];
+    for s in sets {
+        args.push("--set".into());
+        args.push((*s).into());
+    }
+    let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+    let o = mpirun(ranks, 1, &refs);
+    assert_ok(&o);
+    let csv = std::fs::read_to_string(out.join("particles.csv")).unwrap();
+    (csv, read_fields(&out, last_step(&out)))
+}
+
+fn bits(v: &[f64]) -> Vec<u64> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
+
+/// (id, y) of every row of particles.csv.
+fn ys(csv: &str, id: f64) -> Vec<f64> {
+    csv.lines()
+        .skip(1)
+        .map(|l| {
+            l.split(',')
+                .map(|x| x.parse().unwrap())
+                .collect::<Vec<f64>>()
+        })
+        .filter(|v| v[2] == id)
+        .map(|v| v[4])
+        .collect()
+}
+
+#[test]
+fn particle_crossing_the_periodic_face_is_bit_identical_on_1_2_3_ranks() {
+    let ly = 0.006;
+    // The even split, fixed: rank 0 holds y < ly/ranks, the last rank y ≥ ly (ranks−1)/ranks.
+    let fixed = ["balance.every=0"];
+    let one = run("pfall", &fixed, 1);
+    let y1 = ys(&one.0, 1.0);
+    assert!(y1.len() > 30, "samples of particle 1");
+    assert!(
+        y1.iter().all(|y| (0.0..ly).contains(y)),
+        "centroids stay in [0, L_y)"
+    );
+    // The crossing: from just above y = 0 to just below y = L_y between two samples.
+    let k = y1
+        .windows(2)
+        .position(|w| w[0] < 0.5e-3 && w[1] > ly - 0.5e-3)
+        .expect("particle 1 crosses the bottom face and re-enters at the top");
+    assert!(k > 0 && k + 2 < y1.len(), "the crossing is inside the run");
+    // It kept falling after re-entering (the run goes on for a few samples).
+    assert!(
+        y1.last().unwrap() < &y1[k + 1],
+        "still falling after the crossing"
+    );
+    let y2 = ys(&one.0, 2.0);
+    assert!(y2.last().unwrap() < &y2[0], "particle 2 falls too");
+    for ranks in [2, 3] {
+        // Owner before the crossing is rank 0, after it the last rank (even split).
+        let slab = |y: f64| ((y / ly) * ranks as f64).floor() as usize;
+        assert_eq!(slab(y1[k]), 0);
+        assert_eq!(slab(y1[k + 1]), ranks - 1);
+        let other = run("pfall", &fixed, ranks);
+        assert!(one.0 == other.0, "particles.csv differs on {ranks} ranks");
+        assert!(
+            bits(&one.1.u) == bits(&other.1.u),
+            "u differs on {ranks} ranks"
+        );
+        assert!(
+            bits(&one.1.rho) == bits(&other.1.rho),
+            "rho differs on {ranks} ranks"
+        );
+    }
+    // With the rows re-split by cost every 50 steps too (the cost boxes wrap).
+    let other = run("pfall-bal", &["balance.every=50"], 3);
+    assert!(
+        one.0 == other.0,
+        "particles.csv differs on 3 re-split ranks"
+    );
+    assert!(
+        bits(&one.1.u) == bits(&other.1.u),
+        "u differs on 3 re-split ranks"
+    );
+}
