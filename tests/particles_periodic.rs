@@ -59,9 +59,14 @@ density = 2500.0
 
 /// Run the case on `ranks` ranks with overrides; (particles.csv, last fields).
 fn run(tag: &str, sets: &[&str], ranks: usize) -> (String, Snapshot) {
+    run_text(tag, PERIODIC_FALL, sets, ranks)
+}
+
+/// As [`run`] for the case `text`.
+fn run_text(tag: &str, text: &str, sets: &[&str], ranks: usize) -> (String, Snapshot) {
     let dir = scratch(&format!("{tag}-{ranks}r"));
     let case = dir.join("case.toml");
-    std::fs::write(&case, PERIODIC_FALL).unwrap();
+    std::fs::write(&case, text).unwrap();
     let out = dir.join("out");
     let mut args: Vec<String> = vec![
         "run".into(),
@@ -148,5 +153,40 @@ fn particle_crossing_the_periodic_face_is_bit_identical_on_1_2_3_ranks() {
     assert!(
         bits(&one.1.u) == bits(&other.1.u),
         "u differs on 3 re-split ranks"
+    );
+}
+
+#[test]
+fn fully_periodic_box_with_a_particle_across_both_faces_is_bit_identical() {
+    // Periodic on all four sides; the disk starts across the left/right face (centre
+    // 0.3 mm from x = 0, radius 0.5 mm) and falls through the bottom face: its contacts,
+    // stencils and inside-fluid cells wrap in x and y.
+    let text = PERIODIC_FALL
+        .replace(
+            "left = { type = \"wall\" }",
+            "left = { type = \"periodic\" }",
+        )
+        .replace(
+            "right = { type = \"wall\" }",
+            "right = { type = \"periodic\" }",
+        )
+        .replace("position = [0.0012, 0.0008]", "position = [0.0003, 0.0008]")
+        .replace("end = 0.04", "end = 0.025")
+        .replace("interval = 0.04", "interval = 0.025");
+    assert!(text.contains("left = { type = \"periodic\" }") && text.contains("0.0003, 0.0008"));
+    let sets = ["balance.every=0"];
+    let one = run_text("pxy", &text, &sets, 1);
+    let y1 = ys(&one.0, 1.0);
+    assert!(
+        y1.windows(2)
+            .any(|w| w[0] < 0.5e-3 && w[1] > 0.006 - 0.5e-3),
+        "particle 1 crosses the bottom face"
+    );
+    let other = run_text("pxy", &text, &sets, 3);
+    assert!(one.0 == other.0, "particles.csv differs on 3 ranks");
+    assert!(bits(&one.1.u) == bits(&other.1.u), "u differs on 3 ranks");
+    assert!(
+        bits(&one.1.rho) == bits(&other.1.rho),
+        "rho differs on 3 ranks"
     );
 }

@@ -106,7 +106,7 @@ fn check_placement(world: &DemWorld, case: &Case) -> Result<(), ParticleError> {
     for (i, a) in ps.iter().enumerate() {
         for b in &ps[i + 1..] {
             // b's image nearest a (b itself without periodic sides).
-            let shift = world.min_image(b.pos - a.pos) - (b.pos - a.pos);
+            let shift = world.image_shift(b.pos - a.pos);
             let bv: Vec<Vec2> = b.world_vertices.iter().map(|v| v + shift).collect();
             let bb = crate::dem::Aabb {
                 min: b.aabb.min + shift,
@@ -403,6 +403,45 @@ impl ParticleCoupling {
         out
     }
 
+    /// Add to `near` the pairs of `parts` whose boxes overlap through a periodic face, with
+    /// the shift of the partner's nearest image (m): among the particles whose box comes
+    /// within the largest box size of a periodic face, all pairs are tested.
+    fn near_through_faces(&self, parts: &[&crate::dem::Particle], near: &mut [Vec<(usize, Vec2)>]) {
+        let per = self.world.settings().periodic;
+        if !per.any() {
+            return;
+        }
+        let d = self.world.settings().domain;
+        let e = parts.iter().fold(0.0_f64, |m, p| {
+            m.max(p.aabb.max.x - p.aabb.min.x)
+                .max(p.aabb.max.y - p.aabb.min.y)
+        });
+        let at_face: Vec<usize> = (0..parts.len())
+            .filter(|&k| {
+                let b = &parts[k].aabb;
+                (per.x && (b.min.x < d.min.x + e || b.max.x > d.max.x - e))
+                    || (per.y && (b.min.y < d.min.y + e || b.max.y > d.max.y - e))
+            })
+            .collect();
+        for (k, &a) in at_face.iter().enumerate() {
+            for &b in &at_face[k + 1..] {
+                let (pa, pb) = (parts[a], parts[b]);
+                let shift = self.world.image_shift(pb.pos - pa.pos);
+                if shift == Vec2::zeros() {
+                    continue;
+                }
+                let moved = crate::dem::Aabb {
+                    min: pb.aabb.min + shift,
+                    max: pb.aabb.max + shift,
+                };
+                if pa.aabb.overlaps(&moved) {
+                    near[a].push((b, shift));
+                    near[b].push((a, -shift));
+                }
+            }
+        }
+    }
+
     /// Follow a new row split of the lattice (same ranks): the particles whose centroid
     /// now lies in another rank's slab move there at the next
     /// [`advance_dem`](Self::advance_dem). Call between LBM steps, on every rank.
@@ -436,8 +475,9 @@ impl ParticleCoupling {
             .map(|id| self.world.particle(*id).expect("id from the store"))
             .collect();
         // Particles whose boxes overlap (sort and sweep along x): only they can cover each
-        // other's markers.
-        let mut near: Vec<Vec<usize>> = vec![Vec::new(); parts.len()];
+        // other's markers. Each partner with the shift (m) of its periodic image (0 but
+        // through a periodic face).
+        let mut near: Vec<Vec<(usize, Vec2)>> = vec![Vec::new(); parts.len()];
         let mut by_x: Vec<usize> = (0..parts.len()).collect();
         by_x.sort_by(|&a, &b| {
             parts[a]
@@ -454,11 +494,12 @@ impl ParticleCoupling {
                     break;
                 }
                 if parts[a].aabb.overlaps(&parts[b].aabb) {
-                    near[a].push(b);
-                    near[b].push(a);
+                    near[a].push((b, Vec2::zeros()));
+                    near[b].push((a, Vec2::zeros()));
                 }
             }
         }
+        self.near_through_faces(&parts, &mut near);
         for (k, id) in self.local_ids.iter().enumerate() {
             let bm = &self.body_markers[id];
             let p = parts[k];
@@ -475,8 +516,8 @@ impl ParticleCoupling {
                 // A marker inside another particle (touching or overlapping pairs) would force
                 // the fluid there towards a velocity that solid does not have; it is switched
                 // off (zero arc length) while it is inside, keeping the marker order.
-                let covered = near[k].iter().any(|&o| {
-                    let q = parts[o];
+                let covered = near[k].iter().any(|&(o, shift)| {
+                    let (q, w) = (parts[o], w - shift);
                     q.aabb.contains(w) && q.shape.contains_world(w, q.pos, q.theta)
                 });
                 arc.push(if covered { 0.0 } else { m.arc_len / h });

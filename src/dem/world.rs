@@ -302,6 +302,14 @@ impl Periodic {
         )
     }
 
+    /// The shift −L round(r / L) (m, exact multiples of the periods) that takes the
+    /// displacement `r` to its minimum image; 0 along a non-periodic axis.
+    pub fn image_shift(&self, d: &Domain, r: Vec2) -> Vec2 {
+        let l = self.lengths(d);
+        let one = |v: f64, l: f64| if l > 0.0 { -(l * (v / l).round()) } else { 0.0 };
+        Vec2::new(one(r.x, l.x), one(r.y, l.y))
+    }
+
     /// The minimum image of the displacement `r` (m): r − L round(r / L) along the
     /// periodic axes.
     pub fn min_image(&self, d: &Domain, r: Vec2) -> Vec2 {
@@ -544,6 +552,12 @@ impl DemWorld {
     /// `x` (m) wrapped into the domain along the periodic axes ([`Periodic::wrap`]).
     pub fn wrap(&self, x: Vec2) -> Vec2 {
         self.settings.periodic.wrap(&self.settings.domain, x)
+    }
+
+    /// The shift taking a displacement `r` (m) to its minimum image
+    /// ([`Periodic::image_shift`]).
+    pub fn image_shift(&self, r: Vec2) -> Vec2 {
+        self.settings.periodic.image_shift(&self.settings.domain, r)
     }
 
     /// The minimum image of a displacement `r` (m) ([`Periodic::min_image`]).
