@@ -1184,6 +1184,9 @@ impl DemWorld {
 
     /// Energy budget at the current state (kinetic with the current velocities, contact
     /// potential of the last force evaluation, i.e. at the current positions after a step).
+    /// With gravity along a periodic axis the gravity term jumps by (ρ_p − ρ_f) A_p |g| L
+    /// when a centroid is wrapped (the potential is not periodic); kinetic and contact
+    /// terms are unaffected.
     pub fn energy(&self) -> EnergyBudget {
         let mut e = EnergyBudget {
             contact: self.potential,
