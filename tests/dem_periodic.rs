@@ -241,3 +241,17 @@ fn frictional_contact_keeps_its_history_when_a_centroid_wraps() {
         assert!(f.omega.abs() > 1e-3, "friction spun it up: {}", f.omega);
     }
 }
+
+#[test]
+fn a_particle_not_shorter_than_half_a_period_is_rejected() {
+    // Period 0.1 m; a hexagon of radius 3 cm is 5.2 cm tall: two images could touch it.
+    let mut w = world(false, false);
+    let big = Arc::new(Polygon::regular(6, 0.03, 0.0).unwrap());
+    let e = w
+        .add(Particle::new(1, big, 1000.0, Vec2::new(0.05, 0.05), 0.0))
+        .unwrap_err();
+    assert!(e.to_string().contains("half the periodic length"), "{e}");
+    // A centroid given outside [0, L) along the periodic axis is wrapped in.
+    add(&mut w, 2, Vec2::new(0.05, -0.01), 0.0, Vec2::zeros(), 0.0);
+    assert!((w.particle(2).unwrap().pos.y - 0.09).abs() < 1e-15);
+}

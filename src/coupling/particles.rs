@@ -371,9 +371,10 @@ impl ParticleCoupling {
     }
 
     /// The periodic images (shift, shifted box) of box `b` (m) that, widened by `pad` m,
-    /// meet the lattice [0, nx h) × [0, ny h): `b` itself first, then its shifts by (k_x n_x h, k_y n_y h),
-    /// k ∈ {−1, 0, 1}, along the periodic axes (a particle straddling a periodic face reads
-    /// and forces the cells on both sides; the DEM keeps its centroid in the lattice).
+    /// meet the lattice [0, nx h) × [0, ny h): `b` itself first, then its shifts by
+    /// (k_x n_x h, k_y n_y h), k ∈ {−1, 0, 1}, along the periodic axes (a particle
+    /// straddling a periodic face reads and forces the cells on both sides; the DEM keeps
+    /// its centroid in the lattice).
     fn images(&self, b: &crate::dem::Aabb, pad: f64) -> Vec<(Vec2, crate::dem::Aabb)> {
         let len = Vec2::new(self.grid.nx as f64 * self.h, self.grid.ny as f64 * self.h);
         let ks = |periodic: bool| {
