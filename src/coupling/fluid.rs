@@ -109,6 +109,26 @@ impl FluidSlab {
         self.step_count += 1;
     }
 
+    /// Sweep the own rows `rows` of this step (after [`fill_halo`](Self::fill_halo); the
+    /// force field as set now), without finishing the step: every row exactly once, then
+    /// [`finish_step`](Self::finish_step). Equals [`step`](Self::step) bit for bit however
+    /// the rows are grouped.
+    pub fn sweep_rows(&mut self, rows: &[usize]) {
+        debug_assert!(self.halo_fresh, "fill_halo() must precede sweep_rows()");
+        let forcing = forcing_of(&self.force_field, self.force_near.as_ref(), self.body_force);
+        match self.op {
+            Operator::Bgk(op) => lbm::stream_collide_rows(&mut self.pops, op, forcing, Some(rows)),
+            Operator::Trt(op) => lbm::stream_collide_rows(&mut self.pops, op, forcing, Some(rows)),
+        }
+    }
+
+    /// End a step swept with [`sweep_rows`](Self::sweep_rows): swap the lattices.
+    pub fn finish_step(&mut self) {
+        self.pops.swap();
+        self.halo_fresh = false;
+        self.step_count += 1;
+    }
+
     /// Move the populations to the row split `new` (same ranks, from `old`, which this
     /// slab follows now): the state is unchanged, only which rank holds which rows.
     /// Collective.

@@ -22,9 +22,7 @@ use crate::ibm::{
     Rows, Slab, WindowFields,
 };
 use crate::lbm::RowSpans;
-use crate::parallel::particles::{
-    all_gather_bytes, all_to_all_v_counts, by_source, ExchangeError, ParticleExchange, SlabBounds,
-};
+use crate::parallel::particles::{all_gather_bytes, ExchangeError, ParticleExchange, SlabBounds};
 use crate::parallel::{self, Decomposition};
 
 /// Errors of the particle coupling.
@@ -161,6 +159,8 @@ pub struct ParticleCoupling {
     inside_prev: BTreeMap<u64, Vec<f64>>,
     clip_a: Vec<Vec2>,
     clip_b: Vec<Vec2>,
+    /// IBM partner ranks of this step (see `ibm_partners`).
+    partners: Vec<usize>,
 }
 
 /// Body-frame markers moved inward by `r` (m) after Breugem (2012) (`ibm.retraction`, see
@@ -187,6 +187,8 @@ fn retract(shape: &crate::geometry::Polygon, markers: Vec<Marker>, r: f64) -> Ve
         .collect()
 }
 
+/// Tag of the marker-force / inside-sum messages between IBM partners.
+const TAG_LOADS: i32 = 811;
 /// Words of a routed marker force: particle id, marker index, F_x, F_y.
 const FORCE_WORDS: usize = 4;
 /// Words of a routed inside-momentum row sum: particle id, row, m_x, m_y, l.
@@ -284,6 +286,7 @@ impl ParticleCoupling {
             inside_prev: BTreeMap::new(),
             clip_a: Vec::new(),
             clip_b: Vec::new(),
+            partners: Vec::new(),
         };
         pc.refresh_local_ids();
         Ok(pc)
@@ -368,6 +371,45 @@ impl ParticleCoupling {
             }
         }
         out.finish(decomp.ny);
+    }
+
+    /// The ranks this rank exchanges IBM data with this step (increasing, not itself):
+    /// rank q is a partner when some particle held here has its box widened by the
+    /// stencil reach (the rows of [`cells_needed`](Self::cells_needed), through periodic
+    /// faces too) over rows of both ranks. Only partners read each other's window rows,
+    /// and marker forces and inside sums go from a row's rank to the particle's owner,
+    /// both such ranks. The relation is symmetric: a rank whose rows that widened box
+    /// covers holds the particle (its ghost region is its slab ± the same reach ± a skin
+    /// ≥ h), so it finds this rank through the same particle. Ranks away from every
+    /// particle have no partners and never wait for the IBM of others.
+    fn ibm_partners(&self, decomp: &Decomposition) -> Vec<usize> {
+        let pad = (self.halo + 2) as f64;
+        let ny = self.grid.ny as f64;
+        let me = decomp.rank;
+        let mut is = vec![false; decomp.size];
+        let mut ranks: Vec<usize> = Vec::new();
+        for p in self.world.store().as_slice() {
+            ranks.clear();
+            for (_, b) in self.images(&p.aabb, pad * self.h) {
+                let lo = (b.min.y / self.h - pad).floor().max(0.0);
+                let hi = (b.max.y / self.h + pad).ceil().min(ny - 1.0);
+                if hi < lo {
+                    continue;
+                }
+                let (r0, r1) = (
+                    decomp.owner_of_row(lo as usize),
+                    decomp.owner_of_row(hi as usize),
+                );
+                ranks.extend(r0..=r1);
+            }
+            if ranks.contains(&me) {
+                for &r in &ranks {
+                    is[r] = true;
+                }
+            }
+        }
+        is[me] = false;
+        (0..decomp.size).filter(|&r| is[r]).collect()
     }
 
     /// The periodic images (shift, shifted box) of box `b` (m) that, widened by `pad` m,
@@ -561,12 +603,15 @@ impl ParticleCoupling {
     /// external force and torque for the next DEM sub-cycles. `out` holds the buffers of
     /// the forcing itself, lent to the caller until the next call, which takes them back
     /// (pass them back unchanged: only the cells the forcing spread to are cleared then,
-    /// not the whole slab). Collective.
+    /// not the whole slab). Only the IBM partner ranks take part (see
+    /// [`ibm_partners`](Self::ibm_partners)); while waiting for them, `idle()` does other
+    /// work (returning false when there is none left). Collective among the partners.
     pub fn force_into(
         &mut self,
         world: &SimpleCommunicator,
         decomp: &Decomposition,
         out: &mut (Vec<f64>, Vec<f64>),
+        idle: &mut dyn FnMut() -> bool,
     ) -> Result<(), ParticleError> {
         self.mdf.restore_force_field(std::mem::take(out));
         self.rebuild_markers()?;
@@ -574,7 +619,9 @@ impl ParticleCoupling {
         let halo = self.halo;
         let nwin = (decomp.ny + 2 * halo) * nx;
         assert_eq!(self.win_rho.len(), nwin, "windows_mut() must come first");
-        parallel::exchange_window_rows(
+        self.partners = self.ibm_partners(decomp);
+        let partners = &self.partners;
+        parallel::exchange_window_rows_with(
             world,
             decomp,
             nx,
@@ -584,6 +631,8 @@ impl ParticleCoupling {
                 &mut self.win_uy[..],
                 &mut self.win_rho[..],
             ],
+            partners,
+            idle,
         );
         let slab = Slab::new(self.grid, Rows::new(decomp.y0 as isize, decomp.ny), halo);
         let fw = WindowFields {
@@ -594,7 +643,15 @@ impl ParticleCoupling {
         self.mdf.begin(slab, self.kernel, &self.markers, fw)?;
         self.mdf
             .run_fixed::<crate::ibm::IbmError>(fw, self.iterations, |dux, duy| {
-                parallel::exchange_window_rows(world, decomp, nx, halo, &mut [dux, duy]);
+                parallel::exchange_window_rows_with(
+                    world,
+                    decomp,
+                    nx,
+                    halo,
+                    &mut [dux, duy],
+                    partners,
+                    idle,
+                );
                 Ok(())
             })?;
         // The force field is zero outside the cells spread to (within `near`).
@@ -604,7 +661,7 @@ impl ParticleCoupling {
         } else {
             None
         };
-        self.set_loads(world, inside)?;
+        self.set_loads(world, inside, idle)?;
         Ok(())
     }
 
@@ -775,6 +832,7 @@ impl ParticleCoupling {
         &mut self,
         world: &SimpleCommunicator,
         inside_rows: Option<Vec<Vec<f64>>>,
+        idle: &mut dyn FnMut() -> bool,
     ) -> Result<(), ParticleError> {
         // One exchange for both: per destination [number of marker-force words, marker
         // forces (id, index, F_x, F_y)…, inside row sums (id, row, m_x, m_y, l)…].
@@ -797,9 +855,20 @@ impl ParticleCoupling {
                 o.extend_from_slice(&r);
             }
         }
-        let (recv, counts) = all_to_all_v_counts(world, &out);
+        // Only IBM partners share particles with this rank (see `ibm_partners`).
+        let me = mpi::traits::Communicator::rank(world) as usize;
+        for (q, o) in out.iter().enumerate() {
+            assert!(
+                o.len() == 1 || q == me || self.partners.binary_search(&q).is_ok(),
+                "IBM loads for rank {q}, which is not an IBM partner (a bug)"
+            );
+        }
+        let send: Vec<Vec<f64>> = self.partners.iter().map(|&q| out[q].clone()).collect();
+        let got = parallel::exchange_with(world, &self.partners, &send, TAG_LOADS, idle);
         let (mut all, mut rows_in): (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
-        for part in by_source(&recv, &counts) {
+        // Placement by marker index and sorting of the row sums below make the order of
+        // the parts irrelevant.
+        for part in std::iter::once(&out[me]).chain(got.iter()) {
             let nf = part[0] as usize;
             all.extend_from_slice(&part[1..1 + nf]);
             rows_in.extend_from_slice(&part[1 + nf..]);

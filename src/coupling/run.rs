@@ -222,6 +222,9 @@ fn worst_cell(fields: &Fields, nx: usize, y0: usize) -> (f64, usize, usize, bool
     worst
 }
 
+/// Rows swept per call of the idle work while waiting for IBM partners (a few µs each).
+const IDLE_ROWS: usize = 8;
+
 /// Run a case on the ranks of `world` (every rank calls this).
 pub fn run(
     world: &SimpleCommunicator,
@@ -484,11 +487,30 @@ pub fn run(
             pc.cells_needed(&decomp, &mut near);
             let (first, win) = pc.windows_mut(&decomp);
             slab.fields_into(world, &decomp, &near, first, win);
-            pc.force_into(world, &decomp, &mut force_buf)?;
+            // The rows without IBM force do not depend on the forcing: they are swept
+            // while this rank waits for its IBM partners, the others after the forcing
+            // (each row once; the same bits as one sweep).
+            let (free, forced): (Vec<usize>, Vec<usize>) =
+                (0..decomp.ny).partition(|&y| near.row(y).is_empty());
+            let mut done = 0;
+            let mut idle = || {
+                if done == free.len() {
+                    return false;
+                }
+                let end = (done + IDLE_ROWS).min(free.len());
+                slab.sweep_rows(&free[done..end]);
+                done = end;
+                true
+            };
+            pc.force_into(world, &decomp, &mut force_buf, &mut idle)?;
             slab.force_field = Some(std::mem::take(&mut force_buf));
             slab.force_near = Some(std::mem::take(&mut near));
+            slab.sweep_rows(&free[done..]);
+            slab.sweep_rows(&forced);
+            slab.finish_step();
+        } else {
+            slab.step(world, &decomp);
         }
-        slab.step(world, &decomp);
         // Outputs and guards see u* (the IBM force of the next step is not known yet). The
         // force buffers go back to the forcing, the spans are kept (no allocation per step).
         if let Some(f) = slab.force_field.take() {

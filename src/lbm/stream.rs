@@ -56,9 +56,24 @@ unsafe impl Sync for Ptrs {}
 /// Precondition: the halo of the current lattice is filled
 /// ([`crate::lbm::boundary`] and the halo exchange).
 pub fn stream_collide<C: Collision>(pops: &mut Populations, op: C, forcing: Forcing<'_>) {
+    stream_collide_rows(pops, op, forcing, None);
+    pops.swap();
+}
+
+/// The sweep of [`stream_collide`] for the interior rows `rows` only (all with `None`),
+/// without the swap: the destination rows are written, the source lattice is not changed,
+/// so the rows of one step may be swept in any number of calls (e.g. the rows without
+/// IBM force while waiting for the forcing of the others) — each row exactly once — before
+/// [`Populations::swap`]. The same bits as one sweep.
+pub fn stream_collide_rows<C: Collision>(
+    pops: &mut Populations,
+    op: C,
+    forcing: Forcing<'_>,
+    rows: Option<&[usize]>,
+) {
     match forcing {
-        Forcing::None => sweep::<C, false>(pops, op, [0.0; 2], None),
-        Forcing::Uniform(g) => sweep::<C, true>(pops, op, g, None),
+        Forcing::None => sweep::<C, false>(pops, op, [0.0; 2], None, rows),
+        Forcing::Uniform(g) => sweep::<C, true>(pops, op, g, None, rows),
         Forcing::Field {
             uniform,
             fx,
@@ -72,12 +87,11 @@ pub fn stream_collide<C: Collision>(pops: &mut Populations, op: C, forcing: Forc
             }
             let uniform_forced = uniform != [0.0, 0.0];
             match uniform_forced {
-                true => sweep::<C, true>(pops, op, uniform, Some((fx, fy, near))),
-                false => sweep::<C, false>(pops, op, uniform, Some((fx, fy, near))),
+                true => sweep::<C, true>(pops, op, uniform, Some((fx, fy, near)), rows),
+                false => sweep::<C, false>(pops, op, uniform, Some((fx, fy, near)), rows),
             }
         }
     }
-    pops.swap();
 }
 
 /// The field of [`Forcing::Field`]: (fx, fy, where it may be non-zero).
@@ -90,8 +104,12 @@ fn sweep<C: Collision, const FORCED: bool>(
     op: C,
     g: [f64; 2],
     field: FieldRef<'_>,
+    rows: Option<&[usize]>,
 ) {
     let (nx, ny, stride) = (pops.nx(), pops.ny(), pops.stride());
+    if let Some(r) = rows {
+        assert!(r.iter().all(|&y| y < ny), "sweep rows beyond the slab");
+    }
     let (src, dst) = pops.planes_mut();
     let p = Ptrs { src, dst };
     // Rows per task: enough work to amortise scheduling, deterministic either way.
@@ -171,10 +189,11 @@ fn sweep<C: Collision, const FORCED: bool>(
     };
     // One thread: no hand-off to the pool (waking a worker every step costs more than a
     // small lattice's whole sweep).
-    if rayon::current_num_threads() == 1 {
-        (0..ny).for_each(row);
-    } else {
-        (0..ny).into_par_iter().with_min_len(min_len).for_each(row);
+    match (rows, rayon::current_num_threads() == 1) {
+        (None, true) => (0..ny).for_each(row),
+        (None, false) => (0..ny).into_par_iter().with_min_len(min_len).for_each(row),
+        (Some(r), true) => r.iter().copied().for_each(row),
+        (Some(r), false) => r.par_iter().copied().with_min_len(min_len).for_each(row),
     }
 }
 

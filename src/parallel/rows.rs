@@ -101,6 +101,128 @@ pub fn exchange_window_rows(
     }
 }
 
+/// As [`exchange_window_rows`], with only the ranks in `partners` (increasing, without this
+/// rank): point-to-point messages instead of one all-to-all, so ranks with nothing to
+/// exchange do not wait for each other. Every rank must list exactly the ranks that list
+/// it; halo rows owned by a non-partner are left untouched (the caller guarantees nothing
+/// reads them). Halo rows owned by this rank itself (periodic images) are copied.
+pub fn exchange_window_rows_with(
+    comm: &SimpleCommunicator,
+    d: &Decomposition,
+    nx: usize,
+    halo: usize,
+    fields: &mut [&mut [f64]],
+    partners: &[usize],
+    idle: &mut dyn FnMut() -> bool,
+) {
+    let nf = fields.len();
+    let win = (d.ny + 2 * halo) * nx;
+    for f in fields.iter() {
+        assert_eq!(f.len(), win, "window field has the wrong size");
+    }
+    if halo == 0 || nf == 0 {
+        return;
+    }
+    let me = d.rank;
+    // Own rows that are halo rows of my own window (periodic images on few ranks).
+    for (k, g) in halo_rows_of(d, me, halo) {
+        if d.owner_of_row(g) == me {
+            let src = halo + (g - d.y0);
+            for f in fields.iter_mut() {
+                f.copy_within(src * nx..(src + 1) * nx, k * nx);
+            }
+        }
+    }
+    if partners.is_empty() {
+        return;
+    }
+    let send: Vec<Vec<f64>> = partners
+        .iter()
+        .map(|&q| {
+            let mut v = Vec::new();
+            for (_, g) in halo_rows_of(d, q, halo) {
+                if d.owner_of_row(g) == me {
+                    let k = halo + (g - d.y0);
+                    for f in fields.iter() {
+                        v.extend_from_slice(&f[k * nx..(k + 1) * nx]);
+                    }
+                }
+            }
+            v
+        })
+        .collect();
+    let got = exchange_with(comm, partners, &send, TAG_WINDOW, idle);
+    let mine = halo_rows_of(d, me, halo);
+    for (&q, buf) in partners.iter().zip(&got) {
+        let mut c = 0;
+        for &(k, g) in mine.iter().filter(|&&(_, g)| d.owner_of_row(g) == q) {
+            let _ = g;
+            for f in fields.iter_mut() {
+                f[k * nx..(k + 1) * nx].copy_from_slice(&buf[c..c + nx]);
+                c += nx;
+            }
+        }
+        assert_eq!(c, buf.len(), "window rows from rank {q}: size mismatch");
+    }
+}
+
+const TAG_WINDOW: i32 = 801;
+
+/// Send `send[k]` to `partners[k]` and receive one message from each of them (tag `tag`;
+/// every partner must call this with this rank among its partners); returns the received
+/// messages in the order of `partners`. Point-to-point: no rank outside `partners` is
+/// involved. While a message has not arrived, `idle()` is called to do other work (it
+/// returns false when it has none left; then the receive blocks) — e.g. sweeping fluid
+/// rows that do not depend on what is being exchanged. Collective among the partners.
+pub fn exchange_with(
+    comm: &SimpleCommunicator,
+    partners: &[usize],
+    send: &[Vec<f64>],
+    tag: i32,
+    idle: &mut dyn FnMut() -> bool,
+) -> Vec<Vec<f64>> {
+    assert_eq!(partners.len(), send.len());
+    let mut got: Vec<Option<Vec<f64>>> = vec![None; partners.len()];
+    mpi::request::scope(|scope| {
+        let mut reqs = Vec::with_capacity(partners.len());
+        for (&q, v) in partners.iter().zip(send) {
+            reqs.push(
+                comm.process_at_rank(q as i32)
+                    .immediate_send_with_tag(scope, &v[..], tag),
+            );
+        }
+        let mut left = partners.len();
+        let mut work = true;
+        while left > 0 {
+            let mut arrived = false;
+            for (k, &q) in partners.iter().enumerate() {
+                let p = comm.process_at_rank(q as i32);
+                if got[k].is_none() && p.immediate_probe_with_tag(tag).is_some() {
+                    // Messages between two ranks with one tag are not overtaken: this is
+                    // the one just probed.
+                    got[k] = Some(p.receive_vec_with_tag::<f64>(tag).0);
+                    left -= 1;
+                    arrived = true;
+                }
+            }
+            if left == 0 || arrived {
+                continue;
+            }
+            if work {
+                work = idle();
+            } else if let Some(k) = got.iter().position(Option::is_none) {
+                let p = comm.process_at_rank(partners[k] as i32);
+                got[k] = Some(p.receive_vec_with_tag::<f64>(tag).0);
+                left -= 1;
+            }
+        }
+        for r in reqs {
+            r.wait();
+        }
+    });
+    got.into_iter().map(|v| v.expect("received")).collect()
+}
+
 /// Move row-major data (`row_len` values per own row, rows of `old`) to the owners of the
 /// rows under `new` (same ranks); returns this rank's rows of `new`, in row order.
 /// Collective.
