@@ -1123,10 +1123,17 @@ impl DemWorld {
                 && mask.map_or(true, |m| m[i] && m[j])
         };
         let lengths = self.settings.periodic.lengths(&self.settings.domain);
+        // Under a mask (adaptive sub-cycling) only the flagged particles can pair: only they
+        // go into the cell list (the same pairs as filtering afterwards, in the same order;
+        // the sub-steps of a few touching particles no longer bin every particle).
+        let binned: Vec<usize> = match mask {
+            Some(m) => order.iter().copied().filter(|&i| m[i]).collect(),
+            None => order.clone(),
+        };
         self.broad.pairs_periodic(
             &boxes,
             &ids,
-            &order,
+            &binned,
             &sizing,
             lengths,
             keep,
