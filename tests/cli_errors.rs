@@ -102,6 +102,22 @@ fn ibm_retraction_outside_zero_to_one_lattice_spacing_is_rejected() {
 }
 
 #[test]
+fn negative_or_nan_balance_costs_are_rejected() {
+    assert_rejected(
+        &["balance.particle_cell_cost=-1.0"],
+        "balance.particle_cell_cost",
+    );
+    assert_rejected(
+        &["balance.particle_cell_cost=nan"],
+        "balance.particle_cell_cost",
+    );
+    assert_rejected(&["balance.tolerance=-0.5"], "balance.tolerance");
+    assert_rejected(&["balance.every_steps=3"], "balance");
+    let (ok, err) = try_case("check", GOOD, &["balance.every=0"]);
+    assert!(ok, "{err}");
+}
+
+#[test]
 fn periodic_sides_must_come_in_pairs() {
     assert_rejected(&["boundary.left={ type = \"periodic\" }"], "boundary.left");
 }
