@@ -621,7 +621,7 @@ impl ParticleCoupling {
         assert_eq!(self.win_rho.len(), nwin, "windows_mut() must come first");
         self.partners = self.ibm_partners(decomp);
         let partners = &self.partners;
-        parallel::exchange_window_rows_with(
+        parallel::exchange_window_rows(
             world,
             decomp,
             nx,
@@ -643,7 +643,7 @@ impl ParticleCoupling {
         self.mdf.begin(slab, self.kernel, &self.markers, fw)?;
         self.mdf
             .run_fixed::<crate::ibm::IbmError>(fw, self.iterations, |dux, duy| {
-                parallel::exchange_window_rows_with(
+                parallel::exchange_window_rows(
                     world,
                     decomp,
                     nx,

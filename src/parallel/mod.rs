@@ -9,10 +9,7 @@ pub mod rows;
 
 pub use decomposition::{balanced_starts, imbalance, split_rows, Decomposition};
 pub use halo::HaloExchange;
-pub use rows::{
-    all_gather_rows, exchange_window_rows, exchange_window_rows_with, exchange_with,
-    redistribute_rows,
-};
+pub use rows::{all_gather_rows, exchange_window_rows, exchange_with, redistribute_rows};
 
 use mpi::collective::SystemOperation;
 use mpi::topology::{Communicator, SimpleCommunicator};

@@ -6,9 +6,10 @@
 //! them — possibly not a neighbour, since slabs may be thinner than the halo — with the
 //! periodic image in y when the domain is periodic, and left untouched outside a
 //! non-periodic domain. Every rank derives what to send and what to receive from the
-//! decomposition alone, so one all-to-all does it with no requests.
+//! decomposition and its list of IBM partners (ranks sharing a particle), so the
+//! messages need no size handshake; ranks without partners exchange nothing.
 
-use mpi::datatype::{Partition, PartitionMut};
+use mpi::datatype::PartitionMut;
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
 
@@ -38,75 +39,13 @@ fn halo_rows_of(d: &Decomposition, rank: usize, halo: usize) -> Vec<(usize, usiz
 }
 
 /// Fill the halo rows of `fields` (each laid out as the window, (ny + 2·halo)·nx values,
-/// row-major) from their owners. Collective.
+/// row-major) from their owners among the ranks in `partners` (increasing, without this
+/// rank), with point-to-point messages, so ranks with nothing to exchange do not wait for
+/// each other. Every rank must list exactly the ranks that list it; halo rows owned by a
+/// non-partner are left untouched (the caller guarantees nothing reads them). Halo rows
+/// owned by this rank itself (periodic images) are copied. While waiting, `idle()` does
+/// other work (see [`exchange_with`]).
 pub fn exchange_window_rows(
-    comm: &SimpleCommunicator,
-    d: &Decomposition,
-    nx: usize,
-    halo: usize,
-    fields: &mut [&mut [f64]],
-) {
-    let nf = fields.len();
-    let win = (d.ny + 2 * halo) * nx;
-    for f in fields.iter() {
-        assert_eq!(f.len(), win, "window field has the wrong size");
-    }
-    if halo == 0 || nf == 0 {
-        return;
-    }
-    let size = d.size;
-    let me = d.rank;
-    if size == 1 && !d.periodic_y {
-        // One rank, no periodic image: no halo row has an owner (and no MPI call).
-        return;
-    }
-    // Send: for every rank q, the rows of q's halo that I own, in q's window order.
-    let mut send = Vec::new();
-    let mut send_counts = vec![0i32; size];
-    for (q, count) in send_counts.iter_mut().enumerate() {
-        for (_, g) in halo_rows_of(d, q, halo) {
-            if d.owner_of_row(g) == me {
-                let k = halo + (g - d.y0);
-                for f in fields.iter() {
-                    send.extend_from_slice(&f[k * nx..(k + 1) * nx]);
-                }
-                *count += (nf * nx) as i32;
-            }
-        }
-    }
-    // Receive: my halo rows, grouped by owner, each group in window order.
-    let mine = halo_rows_of(d, me, halo);
-    let mut recv_counts = vec![0i32; size];
-    for &(_, g) in &mine {
-        recv_counts[d.owner_of_row(g)] += (nf * nx) as i32;
-    }
-    let (sd, rd) = (
-        super::displacements(&send_counts),
-        super::displacements(&recv_counts),
-    );
-    let mut recv = vec![0.0f64; recv_counts.iter().sum::<i32>() as usize];
-    {
-        let sp = Partition::new(&send[..], &send_counts[..], &sd[..]);
-        let mut rp = PartitionMut::new(&mut recv[..], &recv_counts[..], &rd[..]);
-        comm.all_to_all_varcount_into(&sp, &mut rp);
-    }
-    let mut cursor: Vec<usize> = rd.iter().map(|&x| x as usize).collect();
-    for &(k, g) in &mine {
-        let o = d.owner_of_row(g);
-        for f in fields.iter_mut() {
-            let c = cursor[o];
-            f[k * nx..(k + 1) * nx].copy_from_slice(&recv[c..c + nx]);
-            cursor[o] += nx;
-        }
-    }
-}
-
-/// As [`exchange_window_rows`], with only the ranks in `partners` (increasing, without this
-/// rank): point-to-point messages instead of one all-to-all, so ranks with nothing to
-/// exchange do not wait for each other. Every rank must list exactly the ranks that list
-/// it; halo rows owned by a non-partner are left untouched (the caller guarantees nothing
-/// reads them). Halo rows owned by this rank itself (periodic images) are copied.
-pub fn exchange_window_rows_with(
     comm: &SimpleCommunicator,
     d: &Decomposition,
     nx: usize,
