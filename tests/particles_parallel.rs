@@ -7,40 +7,9 @@
 mod common;
 use common::*;
 
-/// Run a case (file or text) on `ranks` × `threads` with overrides; (particles.csv, last
-/// fields).
+/// Run a case file on `ranks` ranks with overrides; (particles.csv, last fields).
 fn run(tag: &str, case_path: &std::path::Path, sets: &[&str], ranks: usize) -> (String, Snapshot) {
-    run_with_summary(tag, case_path, sets, ranks).0
-}
-
-/// As [`run`], also returning the run's summary.json.
-fn run_with_summary(
-    tag: &str,
-    case_path: &std::path::Path,
-    sets: &[&str],
-    ranks: usize,
-) -> ((String, Snapshot), polylbm::io::RunSummary) {
-    let dir = scratch(&format!("{tag}-{ranks}r"));
-    let out = dir.join("out");
-    let mut args: Vec<String> = vec![
-        "run".into(),
-        case_path.to_str().unwrap().into(),
-        "--out".into(),
-        out.to_str().unwrap().into(),
-    ];
-    for s in sets {
-        args.push("--set".into());
-        args.push((*s).into());
-    }
-    let refs: Vec<&str> = args.iter().map(String::as_str).collect();
-    let o = mpirun(ranks, 1, &refs);
-    assert_ok(&o);
-    let csv = std::fs::read_to_string(out.join("particles.csv")).unwrap();
-    ((csv, read_fields(&out, last_step(&out))), summary(&out))
-}
-
-fn bits(v: &[f64]) -> Vec<u64> {
-    v.iter().map(|x| x.to_bits()).collect()
+    run_particle_case(tag, case_path, sets, ranks).0
 }
 
 fn assert_same(tag: &str, one: &(String, Snapshot), other: &(String, Snapshot), ranks: usize) {
@@ -126,7 +95,7 @@ fn eighteen_polygons_shortened_is_bit_identical_on_1_2_3_ranks() {
         "every polygon must have started to fall"
     );
     for ranks in [2, 3] {
-        let (other, s) = run_with_summary("p18", &case, &sets, ranks);
+        let (other, s) = run_particle_case("p18", &case, &sets, ranks);
         assert_same("18 polygons", &one, &other, ranks);
         // The rows are re-split by cost before the first step (`[balance]`): the slabs
         // holding polygons are thinner than the even split's. Some polygon must span a cut
@@ -162,7 +131,7 @@ fn rows_re_split_every_few_steps_as_particles_fall_stay_bit_identical() {
     std::fs::write(&case, TWO_PARTICLES).unwrap();
     let sets = ["time.end=0.2", "output.interval=0.2", "balance.every=10"];
     let one = run("resplit", &case, &sets, 1);
-    let (other, s) = run_with_summary("resplit", &case, &sets, 3);
+    let (other, s) = run_particle_case("resplit", &case, &sets, 3);
     assert_same("re-split", &one, &other, 3);
     assert!(
         s.row_resplits >= 3,

@@ -64,29 +64,9 @@ fn run(tag: &str, sets: &[&str], ranks: usize) -> (String, Snapshot) {
 
 /// As [`run`] for the case `text`.
 fn run_text(tag: &str, text: &str, sets: &[&str], ranks: usize) -> (String, Snapshot) {
-    let dir = scratch(&format!("{tag}-{ranks}r"));
-    let case = dir.join("case.toml");
+    let case = scratch(&format!("{tag}-{ranks}r-case")).join("case.toml");
     std::fs::write(&case, text).unwrap();
-    let out = dir.join("out");
-    let mut args: Vec<String> = vec![
-        "run".into(),
-        case.to_str().unwrap().into(),
-        "--out".into(),
-        out.to_str().unwrap().into(),
-    ];
-    for s in sets {
-        args.push("--set".into());
-        args.push((*s).into());
-    }
-    let refs: Vec<&str> = args.iter().map(String::as_str).collect();
-    let o = mpirun(ranks, 1, &refs);
-    assert_ok(&o);
-    let csv = std::fs::read_to_string(out.join("particles.csv")).unwrap();
-    (csv, read_fields(&out, last_step(&out)))
-}
-
-fn bits(v: &[f64]) -> Vec<u64> {
-    v.iter().map(|x| x.to_bits()).collect()
+    run_particle_case(tag, &case, sets, ranks).0
 }
 
 /// (id, y) of every row of particles.csv.

@@ -172,3 +172,35 @@ pub fn run_case_text(tag: &str, text: &str, sets: &[&str], threads: usize) -> (O
     }
     (polylbm(&args, threads), out)
 }
+
+/// Run the case file `case` under `mpirun` on `ranks` ranks (1 thread each) with `--set`
+/// overrides, output in a scratch directory named after `tag`; returns (particles.csv,
+/// the last field snapshot) and summary.json. Panics if the run fails.
+pub fn run_particle_case(
+    tag: &str,
+    case: &Path,
+    sets: &[&str],
+    ranks: usize,
+) -> ((String, Snapshot), polylbm::io::RunSummary) {
+    let out = scratch(&format!("{tag}-{ranks}r")).join("out");
+    let mut args: Vec<String> = vec![
+        "run".into(),
+        case.to_str().unwrap().into(),
+        "--out".into(),
+        out.to_str().unwrap().into(),
+    ];
+    for s in sets {
+        args.push("--set".into());
+        args.push((*s).into());
+    }
+    let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+    let o = mpirun(ranks, 1, &refs);
+    assert_ok(&o);
+    let csv = std::fs::read_to_string(out.join("particles.csv")).unwrap();
+    ((csv, read_fields(&out, last_step(&out))), summary(&out))
+}
+
+/// The bits of every value (for bit-for-bit comparisons with a readable failure).
+pub fn bits(v: &[f64]) -> Vec<u64> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
