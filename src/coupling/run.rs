@@ -458,6 +458,8 @@ pub fn run(
         )
     };
     let mut near = crate::lbm::RowSpans::default();
+    // Own rows without / with IBM force this step.
+    let (mut free, mut forced): (Vec<usize>, Vec<usize>) = (Vec::new(), Vec::new());
     let mut force_buf: (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
     let rebalance_due = |step: u64| {
         size > 1 && case.balance.every > 0 && (step == start || step % case.balance.every == 0)
@@ -490,8 +492,14 @@ pub fn run(
             // The rows without IBM force do not depend on the forcing: they are swept
             // while this rank waits for its IBM partners, the others after the forcing
             // (each row once; the same bits as one sweep).
-            let (free, forced): (Vec<usize>, Vec<usize>) =
-                (0..decomp.ny).partition(|&y| near.row(y).is_empty());
+            free.clear();
+            forced.clear();
+            for y in 0..decomp.ny {
+                match near.row(y).is_empty() {
+                    true => free.push(y),
+                    false => forced.push(y),
+                }
+            }
             let mut done = 0;
             let mut idle = || {
                 if done == free.len() {

@@ -30,19 +30,6 @@ type RowOut<'a> = (usize, ((&'a mut [f64], &'a mut [f64]), &'a mut [f64]));
 
 /// Compute ρ and u of all interior cells, including the half-force shift of `forcing`.
 pub fn compute(pops: &Populations, forcing: Forcing<'_>, out: &mut Fields) {
-    compute_rows(pops, forcing, out, None)
-}
-
-/// As [`compute`], for the cells of `spans` only (all with `None`); the other cells of
-/// `out` keep whatever they held. The immersed
-/// boundary needs ρ and u* only near the particles: computing every cell each step cost as
-/// much as the stream–collide sweep.
-pub fn compute_rows(
-    pops: &Populations,
-    forcing: Forcing<'_>,
-    out: &mut Fields,
-    spans: Option<&RowSpans>,
-) {
     let n = pops.nx() * pops.ny();
     out.rho.resize(n, 0.0);
     out.ux.resize(n, 0.0);
@@ -52,13 +39,16 @@ pub fn compute_rows(
         forcing,
         (&mut out.rho, &mut out.ux, &mut out.uy),
         0,
-        spans,
+        None,
     );
 }
 
-/// As [`compute_rows`], into row-major arrays (ρ, u_x, u_y) that hold `first_row` other
+/// As [`compute`], for the cells of `spans` only (all with `None`; the other cells keep
+/// whatever they held), into row-major arrays (ρ, u_x, u_y) that hold `first_row` other
 /// rows before the slab's (e.g. the halo rows of an IBM window): interior row y goes to
-/// row `first_row + y`. Panics if the arrays are too short.
+/// row `first_row + y`. Panics if the arrays are too short. The immersed boundary needs
+/// ρ and u* only near the particles: computing every cell each step cost as much as the
+/// stream–collide sweep.
 pub fn compute_rows_into(
     pops: &Populations,
     forcing: Forcing<'_>,

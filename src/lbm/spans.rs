@@ -16,17 +16,6 @@ pub struct RowSpans {
 }
 
 impl RowSpans {
-    /// Every cell of an `nx × ny` slab.
-    pub fn full(nx: usize, ny: usize) -> Self {
-        let mut s = Self::default();
-        s.begin();
-        if nx > 0 {
-            s.add_box(0, ny, 0, nx);
-        }
-        s.finish(ny);
-        s
-    }
-
     /// Start a new set (keeps the allocations).
     pub fn begin(&mut self) {
         self.pending.clear();
@@ -123,6 +112,5 @@ mod tests {
         s.add_box(0, 5, 4, 8);
         s.finish(2);
         assert_eq!(s.iter().collect::<Vec<_>>(), vec![(0, 0, 8), (1, 0, 8)]);
-        assert_eq!(RowSpans::full(3, 2).cells(), 6);
     }
 }
