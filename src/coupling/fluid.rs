@@ -6,8 +6,7 @@ use mpi::topology::SimpleCommunicator;
 
 use crate::config::{CollisionKind, Derived};
 use crate::lbm::{
-    self, boundary, macroscopic, stream_collide, Bgk, Fields, Forcing, Populations, RowSpans,
-    Sides, SlabPlace, Trt,
+    self, boundary, macroscopic, Bgk, Fields, Forcing, Populations, RowSpans, Sides, SlabPlace, Trt,
 };
 use crate::parallel::{Decomposition, HaloExchange};
 
@@ -100,13 +99,17 @@ impl FluidSlab {
     /// One LBM step: halo fill, then collide and stream.
     pub fn step(&mut self, comm: &SimpleCommunicator, decomp: &Decomposition) {
         self.fill_halo(comm, decomp);
+        self.sweep(None);
+        self.finish_step();
+    }
+
+    /// The stream–collide sweep of `rows` (all with `None`) with the forcing as set now.
+    fn sweep(&mut self, rows: Option<&[usize]>) {
         let forcing = forcing_of(&self.force_field, self.force_near.as_ref(), self.body_force);
         match self.op {
-            Operator::Bgk(op) => stream_collide(&mut self.pops, op, forcing),
-            Operator::Trt(op) => stream_collide(&mut self.pops, op, forcing),
+            Operator::Bgk(op) => lbm::stream_collide_rows(&mut self.pops, op, forcing, rows),
+            Operator::Trt(op) => lbm::stream_collide_rows(&mut self.pops, op, forcing, rows),
         }
-        self.halo_fresh = false;
-        self.step_count += 1;
     }
 
     /// Sweep the own rows `rows` of this step (after [`fill_halo`](Self::fill_halo); the
@@ -115,11 +118,7 @@ impl FluidSlab {
     /// the rows are grouped.
     pub fn sweep_rows(&mut self, rows: &[usize]) {
         debug_assert!(self.halo_fresh, "fill_halo() must precede sweep_rows()");
-        let forcing = forcing_of(&self.force_field, self.force_near.as_ref(), self.body_force);
-        match self.op {
-            Operator::Bgk(op) => lbm::stream_collide_rows(&mut self.pops, op, forcing, Some(rows)),
-            Operator::Trt(op) => lbm::stream_collide_rows(&mut self.pops, op, forcing, Some(rows)),
-        }
+        self.sweep(Some(rows));
     }
 
     /// End a step swept with [`sweep_rows`](Self::sweep_rows): swap the lattices.

@@ -354,23 +354,40 @@ impl ParticleCoupling {
     /// [`crate::parallel::particles`]), so the window halos are covered.
     pub fn cells_needed(&self, decomp: &Decomposition, out: &mut RowSpans) {
         out.begin();
-        let pad = (self.halo + 2) as f64;
-        let nx = self.grid.nx as f64;
-        let (y0, ny) = (decomp.y0 as f64, decomp.ny as f64);
+        let (y0, y1) = (decomp.y0, decomp.y0 + decomp.ny);
         for p in self.world.store().as_slice() {
             // Across a periodic side the box's image covers the cells on the other side.
-            for (_, b) in self.images(&p.aabb, pad * self.h) {
-                let lo = (b.min.y / self.h - pad - y0).floor().max(0.0);
-                let hi = (b.max.y / self.h + pad - y0).ceil().min(ny - 1.0);
-                if hi < lo {
-                    continue;
+            for (lo, hi, x0, x1) in self.reach_cells(&p.aabb) {
+                let (a, b) = (lo.max(y0), (hi + 1).min(y1));
+                if a < b {
+                    out.add_box(a - y0, b - y0, x0, x1);
                 }
-                let x0 = (b.min.x / self.h - pad).floor().max(0.0) as usize;
-                let x1 = (b.max.x / self.h + pad).ceil().min(nx) as usize;
-                out.add_box(lo as usize, hi as usize + 1, x0, x1);
             }
         }
         out.finish(decomp.ny);
+    }
+
+    /// The lattice cells within the stencil reach of box `b` (m), per periodic image:
+    /// (first row, last row, first column, end column), global rows and columns. The rows
+    /// of [`cells_needed`](Self::cells_needed) and [`ibm_partners`](Self::ibm_partners).
+    fn reach_cells(&self, b: &crate::dem::Aabb) -> Vec<(usize, usize, usize, usize)> {
+        let pad = (self.halo + 2) as f64;
+        let (nx, ny) = (self.grid.nx as f64, self.grid.ny as f64);
+        self.images(b, pad * self.h)
+            .into_iter()
+            .filter_map(|(_, b)| {
+                let lo = (b.min.y / self.h - pad).floor().max(0.0);
+                let hi = (b.max.y / self.h + pad).ceil().min(ny - 1.0);
+                let x0 = (b.min.x / self.h - pad).floor().max(0.0);
+                let x1 = (b.max.x / self.h + pad).ceil().min(nx);
+                (lo <= hi && x0 < x1).then_some((
+                    lo as usize,
+                    hi as usize,
+                    x0 as usize,
+                    x1 as usize,
+                ))
+            })
+            .collect()
     }
 
     /// The ranks this rank exchanges IBM data with this step (increasing, not itself):
@@ -383,24 +400,13 @@ impl ParticleCoupling {
     /// ≥ h), so it finds this rank through the same particle. Ranks away from every
     /// particle have no partners and never wait for the IBM of others.
     fn ibm_partners(&self, decomp: &Decomposition) -> Vec<usize> {
-        let pad = (self.halo + 2) as f64;
-        let ny = self.grid.ny as f64;
         let me = decomp.rank;
         let mut is = vec![false; decomp.size];
         let mut ranks: Vec<usize> = Vec::new();
         for p in self.world.store().as_slice() {
             ranks.clear();
-            for (_, b) in self.images(&p.aabb, pad * self.h) {
-                let lo = (b.min.y / self.h - pad).floor().max(0.0);
-                let hi = (b.max.y / self.h + pad).ceil().min(ny - 1.0);
-                if hi < lo {
-                    continue;
-                }
-                let (r0, r1) = (
-                    decomp.owner_of_row(lo as usize),
-                    decomp.owner_of_row(hi as usize),
-                );
-                ranks.extend(r0..=r1);
+            for (lo, hi, _, _) in self.reach_cells(&p.aabb) {
+                ranks.extend(decomp.owner_of_row(lo)..=decomp.owner_of_row(hi));
             }
             if ranks.contains(&me) {
                 for &r in &ranks {

@@ -66,11 +66,7 @@ impl SlabBounds {
     /// Slabs of a lattice of `ny_global` rows of height `h` m over `size` ranks, as the
     /// fluid decomposition cuts them ([`super::split_rows`]).
     pub fn from_rows(ny_global: usize, size: usize, h: f64) -> Self {
-        let mut bounds: Vec<f64> = (0..size)
-            .map(|r| super::split_rows(ny_global, size, r).0 as f64 * h)
-            .collect();
-        bounds.push(ny_global as f64 * h);
-        Self { bounds }
+        Self::of(&super::Decomposition::new(ny_global, size, 0, false), h)
     }
 
     /// The slabs of a (possibly cost-balanced) fluid decomposition, rows of height `h` m.
