@@ -483,7 +483,8 @@ fn cmd_bench_case(
     let (mut best_f, mut best_p) = (0.0f64, 0.0f64);
     for r in 0..reps.max(1) {
         let f = coupling::run(world, &fluid, &opts)?.mlups;
-        let p = coupling::run(world, &case, &opts)?.mlups;
+        let coupled = coupling::run(world, &case, &opts)?;
+        let p = coupled.mlups;
         best_f = best_f.max(f);
         best_p = best_p.max(p);
         if world.rank() == 0 {
@@ -491,6 +492,15 @@ fn cmd_bench_case(
                 "rep {r}: fluid only {f:.2} MLUPS, with {} particles {p:.2} MLUPS",
                 case.particles.len()
             );
+            // Where the coupled step's time went, ms per step on each rank.
+            for (rank, st) in coupled.stage_seconds.iter().enumerate() {
+                let parts: Vec<String> = st
+                    .named()
+                    .iter()
+                    .map(|(name, s)| format!("{name} {:.3}", s * 1e3 / steps as f64))
+                    .collect();
+                println!("  rank {rank} ms/step: {}", parts.join(", "));
+            }
         }
     }
     world.barrier();

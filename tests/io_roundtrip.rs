@@ -290,6 +290,7 @@ fn summary_json_is_written_atomically() {
     let s = RunSummary {
         row_starts: Vec::new(),
         row_resplits: 0,
+        stage_seconds: Vec::new(),
         case_name: "c".into(),
         steps: 3,
         simulated_time_s: 1e-3,

@@ -10,7 +10,7 @@ use mpi::traits::*;
 
 use super::FluidSlab;
 use crate::config::{Case, Derived, Initial, Progress};
-use crate::io::{self, FieldOutput, FieldSnapshot, ParticlePolygons, RunSummary};
+use crate::io::{self, FieldOutput, FieldSnapshot, ParticlePolygons, RunSummary, StageSeconds};
 use crate::lbm::{macroscopic, Fields};
 use crate::parallel::{self, Decomposition};
 
@@ -119,6 +119,8 @@ pub struct RunReport {
     pub mlups: f64,
     /// Relative mass drift.
     pub mass_drift: f64,
+    /// Wall time per stage, one entry per rank (empty for DEM-only runs).
+    pub stage_seconds: Vec<StageSeconds>,
     /// Output directory.
     pub dir: PathBuf,
     /// Completed or interrupted.
@@ -440,29 +442,41 @@ pub fn run(
     world.barrier();
     let t0 = Instant::now();
     // summary.json of this run after `steps` steps (collective).
-    let summary = |slab: &FluidSlab, steps: u64, ok: bool, message: Option<String>| {
-        let d = decomp_cell.borrow();
-        write_summary(
-            world,
-            case,
-            &dir,
-            steps,
-            start,
-            &derived,
-            t0,
-            m0,
-            slab,
-            (d.starts(), resplits.get()),
-            ok,
-            message,
-        )
-    };
+    let summary =
+        |slab: &FluidSlab, steps: u64, ok: bool, message: Option<String>, stages: &StageSeconds| {
+            let d = decomp_cell.borrow();
+            write_summary(
+                world,
+                case,
+                &dir,
+                steps,
+                start,
+                &derived,
+                t0,
+                m0,
+                slab,
+                (d.starts(), resplits.get()),
+                stages,
+                ok,
+                message,
+            )
+        };
     let mut near = crate::lbm::RowSpans::default();
     // Own rows without / with IBM force this step.
     let (mut free, mut forced): (Vec<usize>, Vec<usize>) = (Vec::new(), Vec::new());
     let mut force_buf: (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
     let rebalance_due = |step: u64| {
         size > 1 && case.balance.every > 0 && (step == start || step % case.balance.every == 0)
+    };
+    // Wall time per stage on this rank (summary.json `stage_seconds`): `lap` adds the time
+    // since the last mark to a stage.
+    let mut stages = StageSeconds::default();
+    let mut mark = Instant::now();
+    let lap = |mark: &mut Instant| {
+        let now = Instant::now();
+        let s = (now - *mark).as_secs_f64();
+        *mark = now;
+        s
     };
     for step in start + 1..=derived.steps {
         if let Some(pc) = particles.as_mut().filter(|_| rebalance_due(step - 1)) {
@@ -483,12 +497,15 @@ pub fn run(
             }
         }
         let decomp = decomp_cell.borrow().clone();
+        stages.checks_output += lap(&mut mark);
         if let Some(pc) = particles.as_mut() {
             // S3–S8, then S9 on the pre-forcing fluid state u* (body force only).
             pc.advance_dem(world)?;
+            stages.dem += lap(&mut mark);
             pc.cells_needed(&decomp, &mut near);
             let (first, win) = pc.windows_mut(&decomp);
             slab.fields_into(world, &decomp, &near, first, win);
+            stages.fields += lap(&mut mark);
             // The rows without IBM force do not depend on the forcing: they are swept
             // while this rank waits for its IBM partners, the others after the forcing
             // (each row once; the same bits as one sweep).
@@ -501,16 +518,22 @@ pub fn run(
                 }
             }
             let mut done = 0;
+            let mut idle_s = 0.0;
             let mut idle = || {
                 if done == free.len() {
                     return false;
                 }
+                let t = Instant::now();
                 let end = (done + IDLE_ROWS).min(free.len());
                 slab.sweep_rows(&free[done..end]);
                 done = end;
+                idle_s += t.elapsed().as_secs_f64();
                 true
             };
             pc.force_into(world, &decomp, &mut force_buf, &mut idle)?;
+            let forcing = lap(&mut mark);
+            stages.forcing += forcing - idle_s;
+            stages.sweep += idle_s;
             slab.force_field = Some(std::mem::take(&mut force_buf));
             slab.force_near = Some(std::mem::take(&mut near));
             slab.sweep_rows(&free[done..]);
@@ -519,6 +542,7 @@ pub fn run(
         } else {
             slab.step(world, &decomp);
         }
+        stages.sweep += lap(&mut mark);
         // Outputs and guards see u* (the IBM force of the next step is not known yet). The
         // force buffers go back to the forcing, the spans are kept (no allocation per step).
         if let Some(f) = slab.force_field.take() {
@@ -575,7 +599,7 @@ pub fn run(
                            fluid.tau or the driving) or τ too close to 0.5"
                             .into(),
                 };
-                summary(&slab, step, false, Some(err.to_string()))?;
+                summary(&slab, step, false, Some(err.to_string()), &stages)?;
                 return Err(err);
             }
         }
@@ -594,7 +618,7 @@ pub fn run(
                     what,
                     hint,
                 };
-                summary(&slab, step, false, Some(err.to_string()))?;
+                summary(&slab, step, false, Some(err.to_string()), &stages)?;
                 return Err(err);
             }
         }
@@ -625,12 +649,14 @@ pub fn run(
                     step as f64 * derived.dt
                 ),
             };
-            let (wall, mlups, drift) = summary(&slab, step, false, Some(msg))?;
+            let (wall, mlups, drift, stage_seconds) =
+                summary(&slab, step, false, Some(msg), &stages)?;
             return Ok(RunReport {
                 steps: step,
                 wall,
                 mlups,
                 mass_drift: drift,
+                stage_seconds,
                 dir,
                 outcome: Outcome::Interrupted {
                     signal,
@@ -643,17 +669,19 @@ pub fn run(
             last_ck_wall = Instant::now();
         }
         progress.update(step, step - start, step as f64 * derived.dt);
+        stages.checks_output += lap(&mut mark);
     }
     progress.finish();
     if case.checkpoint.at_end && derived.steps > start {
         checkpoint(&slab, &particles, derived.steps)?;
     }
-    let (wall, mlups, drift) = summary(&slab, derived.steps, true, None)?;
+    let (wall, mlups, drift, stage_seconds) = summary(&slab, derived.steps, true, None, &stages)?;
     Ok(RunReport {
         steps: derived.steps,
         wall,
         mlups,
         mass_drift: drift,
+        stage_seconds,
         dir,
         outcome: Outcome::Completed,
     })
@@ -671,15 +699,21 @@ fn write_summary(
     m0: f64,
     slab: &FluidSlab,
     split: (&[usize], u64),
+    stages: &StageSeconds,
     ok: bool,
     message: Option<String>,
-) -> Result<(f64, f64, f64), RunError> {
+) -> Result<(f64, f64, f64, Vec<StageSeconds>), RunError> {
     let m1 = parallel::ordered_row_sum(world, &macroscopic::row_masses(&slab.pops));
     let wall = parallel::max_f64(world, t0.elapsed().as_secs_f64());
     let mlups = derived.cells as f64 * steps.saturating_sub(start) as f64 / wall.max(1e-12) / 1e6;
     let drift = (m1 - m0) / m0;
+    let stage_seconds: Vec<StageSeconds> = parallel::all_gather_f64(world, &stages.to_array())
+        .chunks(5)
+        .map(StageSeconds::from_array)
+        .collect();
     if world.rank() == 0 {
         let s = RunSummary {
+            stage_seconds: stage_seconds.clone(),
             row_starts: split.0.iter().map(|&y| y as u64).collect(),
             row_resplits: split.1,
             case_name: case.name.clone(),
@@ -695,7 +729,7 @@ fn write_summary(
         };
         io::write_summary(dir.join("summary.json"), &s)?;
     }
-    Ok((wall, mlups, drift))
+    Ok((wall, mlups, drift, stage_seconds))
 }
 
 /// Steps between `particles.csv` rows: `output.particle_interval`, or 200 rows per run.
@@ -797,6 +831,7 @@ fn run_dem_only(
             let s = RunSummary {
                 row_starts: Vec::new(),
                 row_resplits: 0,
+                stage_seconds: Vec::new(),
                 case_name: case.name.clone(),
                 steps,
                 simulated_time_s: steps as f64 * dt,
@@ -846,6 +881,7 @@ fn run_dem_only(
         wall,
         mlups: 0.0,
         mass_drift: 0.0,
+        stage_seconds: Vec::new(),
         dir,
         outcome: Outcome::Completed,
     })

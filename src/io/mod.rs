@@ -31,7 +31,7 @@ pub use fields::{
     field_file_name, write_fields, FieldOutput, FieldSnapshot, ParticlePolygons, SnapshotMeta,
 };
 pub use h5::{H5Reader, H5Scalar, H5Writer, TransferMode};
-pub use summary::{write_summary, RunSummary};
+pub use summary::{write_summary, RunSummary, StageSeconds};
 pub use xdmf::XdmfSeries;
 
 /// Errors of the `io` module. Every variant names the file or directory concerned, so the

@@ -42,6 +42,57 @@ pub struct RunSummary {
     /// How many times the rows were re-split by cost during this run (`[balance]`).
     #[serde(default)]
     pub row_resplits: u64,
+    /// Wall time per stage of the time loop, one entry per rank in rank order (s). Empty
+    /// for DEM-only runs.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub stage_seconds: Vec<StageSeconds>,
+}
+
+/// Wall time one rank spent in each stage of the time loop, s. The stages follow the
+/// coupling procedure (DESIGN.md, S1–S13); a fluid-only run has only `sweep` and
+/// `checks_output`. Timings vary run to run; the results do not depend on them.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct StageSeconds {
+    /// S3–S8: particle selection, migration, ghosts and the DEM sub-cycles.
+    pub dem: f64,
+    /// ρ and u* into the IBM windows (and their exchange between IBM partners).
+    pub fields: f64,
+    /// S9–S12: markers, interpolation, multi-direct forcing, spreading, loads, with the
+    /// waits for IBM partners (minus the rows swept while waiting).
+    pub forcing: f64,
+    /// Collide and stream (with the rows swept while waiting), halos, boundaries.
+    pub sweep: f64,
+    /// Guards, particles.csv, fields, PNG, checkpoints, signal checks, rebalancing.
+    pub checks_output: f64,
+}
+
+impl StageSeconds {
+    /// The stages as (name, seconds), in loop order.
+    pub fn named(&self) -> [(&'static str, f64); 5] {
+        [
+            ("dem", self.dem),
+            ("fields", self.fields),
+            ("forcing", self.forcing),
+            ("sweep", self.sweep),
+            ("checks_output", self.checks_output),
+        ]
+    }
+
+    /// The stages as five numbers (for gathering), in [`StageSeconds::named`] order.
+    pub fn to_array(&self) -> [f64; 5] {
+        self.named().map(|(_, v)| v)
+    }
+
+    /// Inverse of [`StageSeconds::to_array`].
+    pub fn from_array(a: &[f64]) -> Self {
+        Self {
+            dem: a[0],
+            fields: a[1],
+            forcing: a[2],
+            sweep: a[3],
+            checks_output: a[4],
+        }
+    }
 }
 
 mod nan_as_null {
@@ -93,6 +144,7 @@ mod tests {
         RunSummary {
             row_starts: vec![0, 10],
             row_resplits: 0,
+            stage_seconds: vec![StageSeconds::from_array(&[1.0, 2.0, 3.0, 4.0, 5.0])],
             case_name: "dkt".into(),
             steps: 1000,
             simulated_time_s: 0.5,
