@@ -157,8 +157,8 @@ pub struct ParticleCoupling {
     /// Fluid momentum inside each owned particle at the last IBM step (lattice units):
     /// [∫u_x dA, ∫u_y dA, ∫(r − x_c) × u dA]; travels with a migrating particle.
     inside_prev: BTreeMap<u64, Vec<f64>>,
+    /// Scratch of the inside-fluid sums.
     clip_a: Vec<Vec2>,
-    clip_b: Vec<Vec2>,
     /// IBM partner ranks of this step (see `ibm_partners`).
     partners: Vec<usize>,
 }
@@ -285,7 +285,6 @@ impl ParticleCoupling {
             n_sub: 0,
             inside_prev: BTreeMap::new(),
             clip_a: Vec::new(),
-            clip_b: Vec::new(),
             partners: Vec::new(),
         };
         pc.refresh_local_ids();
@@ -678,8 +677,9 @@ impl ParticleCoupling {
 
     /// Fluid momentum inside every owned particle, Σ_cells φ_c u_c and
     /// Σ_cells φ_c (x_c − X_p) × u_c (lattice units), with φ_c the exact fraction of cell c
-    /// covered by the polygon (cells cut by the outline are clipped, so the sum changes
-    /// smoothly as the particle moves).
+    /// covered by the polygon (so the sum changes smoothly as the particle moves): per row,
+    /// the polygon clipped to the row's strip and its area in every column from one pass
+    /// over the strip's edges ([`crate::geometry::column_areas`]).
     ///
     /// u_c is the velocity of this step *with* the IBM force, u* + f/(2ρ) (Guo's velocity,
     /// `force` = this step's force field of the own rows), not the pre-forcing u*. With u*
@@ -699,22 +699,20 @@ impl ParticleCoupling {
         let (h, nx) = (self.h, self.grid.nx);
         let (y0, y1) = (decomp.y0, decomp.y0 + decomp.ny);
         let mut out: Vec<Vec<f64>> = vec![Vec::new(); decomp.size];
-        let (mut node_in, mut xs): (Vec<bool>, Vec<f64>) = (Vec::new(), Vec::new());
-        let (mut vertex_cell, mut strip): (Vec<bool>, Vec<Vec2>) = (Vec::new(), Vec::new());
-        let mut shifted: Vec<Vec2> = Vec::new();
+        let (mut lat, mut strip, mut phi): (Vec<Vec2>, Vec<Vec2>, Vec<f64>) =
+            (Vec::new(), Vec::new(), Vec::new());
         for id in &self.local_ids {
             let p = self.world.particle(*id).expect("id from the store");
             let dest = self.owner_of(*id);
             // Across a periodic side, the image of the particle holds the cells there
             // (each lattice cell lies in one image: particles are shorter than half a period).
             for (shift, b) in self.images(&p.aabb, 0.0) {
-                let wv: &[Vec2] = if shift == Vec2::zeros() {
-                    &p.world_vertices
-                } else {
-                    shifted.clear();
-                    shifted.extend(p.world_vertices.iter().map(|v| v + shift));
-                    &shifted
-                };
+                // The outline in lattice units (cell (i, j) is [i, i+1] × [j, j+1]), CCW.
+                lat.clear();
+                lat.extend(p.world_vertices.iter().map(|v| (v + shift) / h));
+                if crate::geometry::shoelace_area(&lat) < 0.0 {
+                    lat.reverse();
+                }
                 let xc = (p.pos + shift) / h;
                 let (lo, hi) = (b.min / h, b.max / h);
                 let (i0, i1) = (
@@ -725,84 +723,17 @@ impl ParticleCoupling {
                     (lo.y.floor().max(0.0) as usize).max(y0),
                     (hi.y.floor() as usize + 1).min(y1),
                 );
-                if j1 <= j0 {
-                    continue;
-                }
-                // Which grid nodes (corners of the cells) lie inside the polygon: one scan line
-                // per node row (crossing parity), instead of a point-in-polygon test per corner.
-                let ncol = i1 + 2 - i0;
-                node_in.clear();
-                node_in.resize((j1 + 1 - j0) * ncol, false);
-                for (jr, j) in (j0..=j1).enumerate() {
-                    let y = j as f64 * h;
-                    xs.clear();
-                    for k in 0..wv.len() {
-                        let (a, b) = (wv[k], wv[(k + 1) % wv.len()]);
-                        if (a.y > y) != (b.y > y) {
-                            xs.push(a.x + (y - a.y) * (b.x - a.x) / (b.y - a.y));
-                        }
-                    }
-                    xs.sort_by(|a, b| a.partial_cmp(b).expect("finite vertices"));
-                    let mut c = 0;
-                    for ic in 0..ncol {
-                        let x = (i0 + ic) as f64 * h;
-                        while c < xs.len() && xs[c] < x {
-                            c += 1;
-                        }
-                        node_in[jr * ncol + ic] = c % 2 == 1;
-                    }
-                }
-                // Cells holding a vertex (those are cut even if all four corners agree).
-                vertex_cell.clear();
-                vertex_cell.resize((j1 - j0) * ncol, false);
-                for v in wv {
-                    let (ci, cj) = ((v.x / h).floor(), (v.y / h).floor());
-                    if ci >= i0 as f64 && ci <= i1 as f64 && cj >= j0 as f64 && cj < j1 as f64 {
-                        vertex_cell[(cj as usize - j0) * ncol + (ci as usize - i0)] = true;
-                    }
-                }
                 for j in j0..j1 {
+                    // The polygon clipped to this row's strip, and each cell's covered
+                    // fraction φ_c in one pass over its edges.
+                    let y = j as f64;
+                    crate::geometry::clip_half_plane(&lat, 1, y, false, &mut self.clip_a);
+                    crate::geometry::clip_half_plane(&self.clip_a, 1, y + 1.0, true, &mut strip);
+                    phi.clear();
+                    phi.resize(i1 + 1 - i0, 0.0);
+                    crate::geometry::column_areas(&strip, y, i0 as f64, &mut phi);
                     let (mut mx, mut my, mut l) = (0.0, 0.0, 0.0);
-                    let jr = j - j0;
-                    // The polygon clipped to this row's strip, made when a cut cell needs it.
-                    let mut strip_ready = false;
-                    for i in i0..=i1 {
-                        let (x, y) = (i as f64 * h, j as f64 * h);
-                        let ic = i - i0;
-                        let corners_in = [
-                            node_in[jr * ncol + ic],
-                            node_in[jr * ncol + ic + 1],
-                            node_in[(jr + 1) * ncol + ic + 1],
-                            node_in[(jr + 1) * ncol + ic],
-                        ]
-                        .iter()
-                        .filter(|b| **b)
-                        .count();
-                        let vertex_in = vertex_cell[jr * ncol + ic];
-                        let phi = if !vertex_in && corners_in == 4 {
-                            1.0
-                        } else if !vertex_in && corners_in == 0 {
-                            0.0
-                        } else {
-                            if !strip_ready {
-                                crate::geometry::clip_half_plane(wv, 1, y, false, &mut self.clip_a);
-                                crate::geometry::clip_half_plane(
-                                    &self.clip_a,
-                                    1,
-                                    y + h,
-                                    true,
-                                    &mut strip,
-                                );
-                                strip_ready = true;
-                            }
-                            crate::geometry::clipped_area_in_x(
-                                &strip,
-                                x,
-                                x + h,
-                                &mut self.clip_a,
-                                &mut self.clip_b,
-                            ) / (h * h)
-                        };
+                    for (i, &phi) in (i0..=i1).zip(&phi) {
                         if phi == 0.0 {
                             continue;
                         }
@@ -844,8 +775,18 @@ impl ParticleCoupling {
         // forces (id, index, F_x, F_y)…, inside row sums (id, row, m_x, m_y, l)…].
         let size = self.exchange.slabs().len();
         let mut out: Vec<Vec<f64>> = vec![vec![0.0]; size];
+        // Home forces come grouped by particle (marker order): one owner lookup per particle.
+        let mut last: Option<(u64, usize)> = None;
         for hf in self.mdf.home_forces() {
-            out[self.owner_of(hf.particle)].extend_from_slice(&[
+            let owner = match last {
+                Some((id, o)) if id == hf.particle => o,
+                _ => {
+                    let o = self.owner_of(hf.particle);
+                    last = Some((hf.particle, o));
+                    o
+                }
+            };
+            out[owner].extend_from_slice(&[
                 hf.particle as f64,
                 hf.index as f64,
                 hf.force[0],
@@ -903,9 +844,18 @@ impl ParticleCoupling {
             .map(|pm| (pm.id, pm.markers.start))
             .collect();
         let mut forces = vec![[0.0f64; 2]; self.markers.len()];
+        let mut last: Option<(u64, usize)> = None;
         for q in all.chunks_exact(FORCE_WORDS) {
-            let b = starts[&(q[0] as u64)] + q[1] as usize;
-            forces[b] = [q[2], q[3]];
+            let id = q[0] as u64;
+            let start = match last {
+                Some((i, s)) if i == id => s,
+                _ => {
+                    let s = starts[&id];
+                    last = Some((id, s));
+                    s
+                }
+            };
+            forces[start + q[1] as usize] = [q[2], q[3]];
         }
         let lat = particle_loads(&self.markers, &forces)?;
         let ids = self.local_ids.clone();

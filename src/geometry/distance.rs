@@ -151,9 +151,80 @@ pub fn clipped_area_in_x(
     shoelace_area(b)
 }
 
+/// The area of `poly` (a polygon already clipped to a row strip, CCW positive) in each unit
+/// column [x0 + k, x0 + k + 1), k = 0..out.len(), added to `out`: the cut-cell fractions
+/// of one lattice row in lattice units, in one pass over the edges.
+///
+/// The area of the part of a closed curve's interior between two verticals is
+/// −∮ (y − y_ref) dx over the curve's part between them (the vertical pieces of that
+/// part's boundary add nothing to ∮ y dx): each edge adds −Δx · (y at the middle of its
+/// piece − y_ref) to every column its x-range crosses. Cost: the columns the edges
+/// span (≈ twice the row's width) instead of two clippings per cut cell
+/// ([`clipped_area_in_x`], the same areas up to round-off). `y_ref` (the strip's lower
+/// edge) keeps the terms small: a column fully inside a strip of height 1 gets exactly 1.
+pub fn column_areas(poly: &[Vec2], y_ref: f64, x0: f64, out: &mut [f64]) {
+    let n = poly.len();
+    let cols = out.len() as f64;
+    for k in 0..n {
+        let (a, b) = (poly[k], poly[(k + 1) % n]);
+        if a.x == b.x {
+            continue;
+        }
+        let slope = (b.y - a.y) / (b.x - a.x);
+        let sign = if b.x > a.x { -1.0 } else { 1.0 };
+        let (lo, hi) = (a.x.min(b.x) - x0, a.x.max(b.x) - x0);
+        let first = lo.floor().max(0.0);
+        let last = hi.ceil().min(cols);
+        let mut c = first;
+        while c < last {
+            let (l, r) = (lo.max(c), hi.min(c + 1.0));
+            if r > l {
+                let xm = 0.5 * (l + r) + x0;
+                let ym = a.y + (xm - a.x) * slope - y_ref;
+                out[c as usize] += sign * (r - l) * ym;
+            }
+            c += 1.0;
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn column_areas_match_clipping_per_cell_for_a_concave_polygon() {
+        // A concave star, in lattice units, straddling several rows and columns.
+        let star: Vec<Vec2> = (0..16)
+            .map(|k| {
+                let t = k as f64 * std::f64::consts::PI / 8.0 + 0.1;
+                let r = if k % 2 == 0 { 4.3 } else { 1.7 };
+                Vec2::new(10.37 + r * t.cos(), 7.61 + r * t.sin())
+            })
+            .collect();
+        let (mut a, mut b, mut strip) = (Vec::new(), Vec::new(), Vec::new());
+        let mut total = 0.0;
+        for j in 2..13 {
+            let y = j as f64;
+            clip_half_plane(&star, 1, y, false, &mut a);
+            clip_half_plane(&a, 1, y + 1.0, true, &mut strip);
+            let mut cols = vec![0.0; 12];
+            column_areas(&strip, y, 4.0, &mut cols);
+            for (k, got) in cols.iter().enumerate() {
+                let x = 4.0 + k as f64;
+                let want = clipped_area_in_x(&strip, x, x + 1.0, &mut a, &mut b);
+                assert!(
+                    (got - want).abs() < 1e-13,
+                    "row {j} col {x}: {got} vs {want}"
+                );
+                if want > 1.0 - 1e-12 {
+                    assert_eq!(*got, 1.0, "an inside cell is exactly covered");
+                }
+            }
+            total += cols.iter().sum::<f64>();
+        }
+        assert!((total - shoelace_area(&star)).abs() < 1e-11);
+    }
 
     fn square(c: Vec2, r: f64) -> Vec<Vec2> {
         vec![

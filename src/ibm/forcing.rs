@@ -80,6 +80,8 @@ struct Entry {
     cols: [u32; MAX_SUPPORT],
     /// Window row of each stencil row, NONE beyond a wall.
     wrows: [u32; MAX_SUPPORT],
+    /// Own row (index among the own rows) of each stencil row, NONE if not own.
+    orows: [u32; MAX_SUPPORT],
     /// δ weights along x and y.
     wx: [f64; MAX_SUPPORT],
     wy: [f64; MAX_SUPPORT],
@@ -101,7 +103,14 @@ pub struct StencilPlan {
     row_items: Vec<(u32, u8)>,
     n_markers: usize,
     resolved: Vec<Result<Option<Entry>, IbmError>>,
+    /// Scratch of `rebuild`: the next free item of each own row.
+    fill: Vec<u32>,
 }
+
+/// Below this many markers (or with one thread) the per-marker loops of a step run on the
+/// calling thread: handing a few thousand markers of a few ns each to other threads costs
+/// more than it saves (and the results are the same bits either way).
+const PAR_MIN_MARKERS: usize = 8192;
 
 /// The stencil of marker `b` on `slab`, or `None` if the marker is not active there.
 fn resolve(
@@ -129,6 +138,7 @@ fn resolve(
         support_weight: 0.0,
         cols: [NONE; MAX_SUPPORT],
         wrows: [NONE; MAX_SUPPORT],
+        orows: [NONE; MAX_SUPPORT],
         wx: sx.weights,
         wy: sy.weights,
     };
@@ -137,6 +147,9 @@ fn resolve(
             e.cols[k] = c as u32;
         }
         if let Some(g) = grid.wrap_row(sy.start + k as isize) {
+            if let Some(r) = slab.own_row(g) {
+                e.orows[k] = r as u32;
+            }
             match slab.window_row(g) {
                 Some(r) => e.wrows[k] = r as u32,
                 None => {
@@ -187,35 +200,36 @@ impl StencilPlan {
         self.kernel = kernel;
         self.entries.clear();
         self.n_markers = markers.len();
-        // Resolve every marker in parallel (weights need square roots), keep the active ones
-        // in marker order; the first error in marker order wins.
-        self.resolved.clear();
-        self.resolved.par_extend(
-            (0..markers.len())
-                .into_par_iter()
-                .with_min_len(512)
-                .map(|b| resolve(&slab, kernel, markers, b)),
-        );
-        for r in self.resolved.drain(..) {
-            if let Some(e) = r? {
-                self.entries.push(e);
+        if rayon::current_num_threads() == 1 || markers.len() < PAR_MIN_MARKERS {
+            // Small sets: a parallel resolve costs more in hand-overs than it saves.
+            for b in 0..markers.len() {
+                if let Some(e) = resolve(&slab, kernel, markers, b)? {
+                    self.entries.push(e);
+                }
+            }
+        } else {
+            // Resolve every marker in parallel (weights need square roots), keep the active
+            // ones in marker order; the first error in marker order wins.
+            self.resolved.clear();
+            self.resolved.par_extend(
+                (0..markers.len())
+                    .into_par_iter()
+                    .with_min_len(512)
+                    .map(|b| resolve(&slab, kernel, markers, b)),
+            );
+            for r in self.resolved.drain(..) {
+                if let Some(e) = r? {
+                    self.entries.push(e);
+                }
             }
         }
         // Own-row lists, filled in entry order so each cell sees its markers in marker order.
         let own = slab.own.ny;
         self.row_start.clear();
         self.row_start.resize(own + 1, 0);
-        let own_row_of = |e: &Entry, k: usize| -> Option<usize> {
-            (e.wrows[k] != NONE)
-                .then(|| slab.global_row_of_window(e.wrows[k] as usize))
-                .flatten()
-                .and_then(|g| slab.own_row(g))
-        };
         for e in &self.entries {
-            for k in 0..w {
-                if let Some(r) = own_row_of(e, k) {
-                    self.row_start[r + 1] += 1;
-                }
+            for &r in e.orows[..w].iter().filter(|&&r| r != NONE) {
+                self.row_start[r as usize + 1] += 1;
             }
         }
         for r in 0..own {
@@ -223,13 +237,13 @@ impl StencilPlan {
         }
         self.row_items.clear();
         self.row_items.resize(self.row_start[own] as usize, (0, 0));
-        let mut fill: Vec<u32> = self.row_start[..own].to_vec();
+        self.fill.clear();
+        self.fill.extend_from_slice(&self.row_start[..own]);
         for (i, e) in self.entries.iter().enumerate() {
-            for k in 0..w {
-                if let Some(r) = own_row_of(e, k) {
-                    self.row_items[fill[r] as usize] = (i as u32, k as u8);
-                    fill[r] += 1;
-                }
+            for k in (0..w).filter(|&k| e.orows[k] != NONE) {
+                let r = e.orows[k] as usize;
+                self.row_items[self.fill[r] as usize] = (i as u32, k as u8);
+                self.fill[r] += 1;
             }
         }
         Ok(())
@@ -292,6 +306,39 @@ impl StencilPlan {
                 f(c as usize);
             }
         }
+    }
+
+    /// Call `f(cell)` for every own-row cell (index `r * nx + column` among the own rows)
+    /// that spreading writes, entry by entry (a cell may come more than once).
+    fn for_entry_cells(&self, mut f: impl FnMut(usize)) {
+        let (w, nx) = (self.kernel.support(), self.nx());
+        for e in &self.entries {
+            for &r in e.orows[..w].iter().filter(|&&r| r != NONE) {
+                let o = r as usize * nx;
+                for &c in e.cols[..w].iter().filter(|&&c| c != NONE) {
+                    f(o + c as usize);
+                }
+            }
+        }
+    }
+
+    /// `out[k] = f(entry k)` for every active marker, in parallel for large sets.
+    fn map_entries<T: Send>(&self, out: &mut [T], f: impl Fn(&Entry) -> T + Sync) {
+        if self.parallel() {
+            out.par_iter_mut()
+                .zip(self.entries.par_iter())
+                .with_min_len(256)
+                .for_each(|(o, e)| *o = f(e));
+        } else {
+            for (o, e) in out.iter_mut().zip(&self.entries) {
+                *o = f(e);
+            }
+        }
+    }
+
+    /// Whether the per-marker loops of this plan should run in parallel.
+    fn parallel(&self) -> bool {
+        rayon::current_num_threads() > 1 && self.entries.len() >= PAR_MIN_MARKERS
     }
 
     fn nx(&self) -> usize {
@@ -365,10 +412,7 @@ impl StencilPlan {
         self.check_window("interpolated ux", ux)?;
         self.check_window("interpolated uy", uy)?;
         self.check_out("interpolation output", out)?;
-        out.par_iter_mut()
-            .zip(self.entries.par_iter())
-            .with_min_len(256)
-            .for_each(|(o, e)| *o = self.gather(e, |c| [ux[c], uy[c]]));
+        self.map_entries(out, |e| self.gather(e, |c| [ux[c], uy[c]]));
         Ok(())
     }
 
@@ -387,10 +431,9 @@ impl StencilPlan {
         self.check_window("correction dux", dux)?;
         self.check_window("correction duy", duy)?;
         self.check_out("interpolation output", out)?;
-        out.par_iter_mut()
-            .zip(self.entries.par_iter())
-            .with_min_len(256)
-            .for_each(|(o, e)| *o = self.gather(e, |c| [ux[c] + dux[c], uy[c] + duy[c]]));
+        self.map_entries(out, |e| {
+            self.gather(e, |c| [ux[c] + dux[c], uy[c] + duy[c]])
+        });
         Ok(())
     }
 
@@ -400,16 +443,13 @@ impl StencilPlan {
     pub fn interpolate_density(&self, rho: &[f64], out: &mut [f64]) -> Result<(), IbmError> {
         self.check_window("window rho", rho)?;
         self.check_out("density output", out)?;
-        out.par_iter_mut()
-            .zip(self.entries.par_iter())
-            .with_min_len(256)
-            .for_each(|(o, e)| {
-                *o = if e.support_weight > 0.0 {
-                    self.gather(e, |c| [rho[c], 0.0])[0] / e.support_weight
-                } else {
-                    1.0
-                }
-            });
+        self.map_entries(out, |e| {
+            if e.support_weight > 0.0 {
+                self.gather(e, |c| [rho[c], 0.0])[0] / e.support_weight
+            } else {
+                1.0
+            }
+        });
         Ok(())
     }
 
@@ -442,6 +482,23 @@ impl StencilPlan {
         if nx == 0 {
             return Ok(());
         }
+        if !self.parallel() {
+            // Entry by entry: each cell still adds its markers' terms in marker order, and
+            // each term is the same product as in the row-parallel loop below (same bits).
+            for (e, f) in self.entries.iter().zip(forces) {
+                let c = [f[0] * e.ds, f[1] * e.ds];
+                for k in (0..w).filter(|&k| e.orows[k] != NONE) {
+                    let (o, wy) = (e.orows[k] as usize * nx, e.wy[k]);
+                    for a in (0..w).filter(|&a| e.cols[a] != NONE) {
+                        let wt = wy * e.wx[a];
+                        let col = o + e.cols[a] as usize;
+                        fx[col] += c[0] * wt;
+                        fy[col] += c[1] * wt;
+                    }
+                }
+            }
+            return Ok(());
+        }
         fx.par_chunks_mut(nx)
             .zip(fy.par_chunks_mut(nx))
             .enumerate()
@@ -465,6 +522,42 @@ impl StencilPlan {
                 }
             });
         Ok(())
+    }
+}
+
+impl StencilPlan {
+    /// Spread every active marker's s_b h with its kernel weights into `out` (own rows,
+    /// row-major `own.ny × nx`): out(x) += Σ_b s_b h D(x − X_b), each cell adding its
+    /// markers in marker order, the x component of [`StencilPlan::spread`] of unit forces
+    /// (same bits).
+    fn spread_arc(&self, out: &mut [f64]) {
+        let (w, nx) = (self.kernel.support(), self.nx());
+        if nx == 0 {
+            return;
+        }
+        let add = |e: &Entry, k: usize, row: &mut [f64]| {
+            let c = 1.0 * e.ds;
+            let wy = e.wy[k];
+            for a in (0..w).filter(|&a| e.cols[a] != NONE) {
+                row[e.cols[a] as usize] += c * (wy * e.wx[a]);
+            }
+        };
+        if self.parallel() {
+            out.par_chunks_mut(nx).enumerate().for_each(|(r, row)| {
+                let items =
+                    &self.row_items[self.row_start[r] as usize..self.row_start[r + 1] as usize];
+                for &(i, k) in items {
+                    add(&self.entries[i as usize], k as usize, row);
+                }
+            });
+        } else {
+            for e in &self.entries {
+                for k in (0..w).filter(|&k| e.orows[k] != NONE) {
+                    let o = e.orows[k] as usize * nx;
+                    add(e, k, &mut out[o..o + nx]);
+                }
+            }
+        }
     }
 }
 
@@ -585,6 +678,8 @@ pub struct MultiDirectForcing {
     begun: bool,
     /// Whether [`run`](Self::run) limits the forcing gain of crowded markers.
     limit_gain: bool,
+    /// Whether Δu may be non-zero somewhere (else `begin` need not clear it).
+    correction_dirty: bool,
     /// Per active marker: 1 / max(1, g_b), g_b = Σ_b' s_b' h Σ_x D(x − X_b) D(x − X_b')
     /// (1 for every marker unless the gain limit is on).
     gain: Vec<f64>,
@@ -625,8 +720,9 @@ impl MultiDirectForcing {
         &self.gain
     }
 
-    /// Compute [`gain_factors`](Self::gain_factors): spread s_b' h D into the own rows,
-    /// exchange the halo, interpolate at every marker, then clear the scratch fields again.
+    /// Compute [`gain_factors`](Self::gain_factors): spread s_b' h D into the own rows of
+    /// the correction's x component (zero on entry), exchange the halo, interpolate at every
+    /// marker, then clear the cells written again.
     fn compute_gain<E: From<IbmError>>(
         &mut self,
         exchange: &mut impl FnMut(&mut [f64], &mut [f64]) -> Result<(), E>,
@@ -634,39 +730,31 @@ impl MultiDirectForcing {
         let slab = self.require_begun()?;
         let n = self.plan.len();
         let nx = slab.grid.nx;
-        let unit = vec![[1.0, 0.0]; n];
-        self.plan.spread(&unit, &mut self.fx, &mut self.fy)?;
-        let w0 = slab.own_in_window().start * nx;
-        // Only the cells the plan spreads to are non-zero (the fields are zero on entry):
-        // copy and clear those, not whole slabs (which cost as much as a fluid sweep).
-        {
-            let (plan, fx, dux) = (&self.plan, &self.fx, &mut self.dux);
-            for r in 0..slab.own.ny {
-                plan.for_row_cells(r, |c| dux[w0 + r * nx + c] = fx[r * nx + c]);
-            }
-        }
+        let own_w = slab.own_in_window();
+        let (w0, w1) = (own_w.start * nx, own_w.end * nx);
+        // Only the cells the plan spreads to become non-zero: clear those afterwards, not
+        // whole slabs (which cost as much as a fluid sweep).
+        self.plan.spread_arc(&mut self.dux[w0..w1]);
         for &(k, o) in &self.images {
             let (src, dst) = (w0 + o * nx, k * nx);
             self.dux.copy_within(src..src + nx, dst);
         }
         exchange(&mut self.dux, &mut self.duy)?;
         // duy is zero everywhere here (nothing was spread into it).
-        let mut g = vec![[0.0; 2]; n];
-        self.plan.interpolate(&self.dux, &self.duy, &mut g)?;
-        self.gain.clear();
-        self.gain
-            .extend(g.iter().map(|g| if g[0] > 1.0 { 1.0 / g[0] } else { 1.0 }));
-        {
-            let (plan, fx, fy, dux) = (&self.plan, &mut self.fx, &mut self.fy, &mut self.dux);
-            for r in 0..slab.own.ny {
-                plan.for_row_cells(r, |c| {
-                    fx[r * nx + c] = 0.0;
-                    fy[r * nx + c] = 0.0;
-                    dux[w0 + r * nx + c] = 0.0;
-                });
+        self.gain.resize(n, 1.0);
+        let dux = &self.dux;
+        self.plan.map_entries(&mut self.gain, |e| {
+            let g = self.plan.gather(e, |c| [dux[c], 0.0])[0];
+            if g > 1.0 {
+                1.0 / g
+            } else {
+                1.0
             }
+        });
+        {
+            let (plan, dux) = (&self.plan, &mut self.dux[w0..w1]);
+            plan.for_entry_cells(|c| dux[c] = 0.0);
         }
-        let own_w = slab.own_in_window();
         for k in (0..slab.window.ny).filter(|k| !own_w.contains(k)) {
             self.dux[k * nx..(k + 1) * nx].fill(0.0);
         }
@@ -689,26 +777,21 @@ impl MultiDirectForcing {
             // Same shape as the last (successful) step: only the cells its plan spread to
             // are non-zero in the own rows; the other window rows (halo and images) are few.
             let w0 = own_w.start * nx;
-            let plan = &self.plan;
-            let w1 = w0 + slab.own.ny * nx;
-            let (dux, duy) = (&mut self.dux[w0..w1], &mut self.duy[w0..w1]);
-            self.fx
-                .par_chunks_mut(nx)
-                .zip(self.fy.par_chunks_mut(nx))
-                .zip(dux.par_chunks_mut(nx))
-                .zip(duy.par_chunks_mut(nx))
-                .enumerate()
-                .for_each(|(r, (((fx, fy), du), dv))| {
-                    plan.for_row_cells(r, |c| {
-                        fx[c] = 0.0;
-                        fy[c] = 0.0;
-                        du[c] = 0.0;
-                        dv[c] = 0.0;
-                    })
+            let (fx, fy) = (&mut self.fx, &mut self.fy);
+            self.plan.for_entry_cells(|c| {
+                fx[c] = 0.0;
+                fy[c] = 0.0;
+            });
+            if self.correction_dirty {
+                let (dux, duy) = (&mut self.dux, &mut self.duy);
+                self.plan.for_entry_cells(|c| {
+                    dux[w0 + c] = 0.0;
+                    duy[w0 + c] = 0.0;
                 });
-            for k in (0..slab.window.ny).filter(|k| !own_w.contains(k)) {
-                self.dux[k * nx..(k + 1) * nx].fill(0.0);
-                self.duy[k * nx..(k + 1) * nx].fill(0.0);
+                for k in (0..slab.window.ny).filter(|k| !own_w.contains(k)) {
+                    self.dux[k * nx..(k + 1) * nx].fill(0.0);
+                    self.duy[k * nx..(k + 1) * nx].fill(0.0);
+                }
             }
         } else {
             for (v, n) in [
@@ -722,6 +805,7 @@ impl MultiDirectForcing {
             }
         }
         // The arrays are now zero with the slab's shape, whatever fails below.
+        self.correction_dirty = false;
         self.begun = false;
         self.last_slab = Some(slab);
         self.plan.rebuild(slab, kernel, markers)?;
@@ -769,14 +853,33 @@ impl MultiDirectForcing {
     /// max |U_b − U(X_b)| over markers with fluid support (0 if none); the caller reduces
     /// it with max over ranks (order-independent, hence deterministic).
     pub fn measure_slip(&mut self, fields: WindowFields<'_>) -> Result<f64, IbmError> {
+        self.take_slips(fields, true)
+    }
+
+    /// [`measure_slip`](Self::measure_slip); the max only if `want_max` (else 0).
+    fn take_slips(&mut self, fields: WindowFields<'_>, want_max: bool) -> Result<f64, IbmError> {
         self.require_begun()?;
-        self.plan
-            .interpolate_sum(fields.ux, fields.uy, &self.dux, &self.duy, &mut self.slip)?;
+        if self.correction_dirty {
+            self.plan.interpolate_sum(
+                fields.ux,
+                fields.uy,
+                &self.dux,
+                &self.duy,
+                &mut self.slip,
+            )?;
+        } else {
+            // Δu = 0 everywhere: u* + Δu is u* (the same bits, but for the sign of a zero
+            // sum, which no force or output can see: F = 2ρ(U_b − U) is added to +0).
+            self.plan
+                .interpolate(fields.ux, fields.uy, &mut self.slip)?;
+        }
         let mut max: f64 = 0.0;
         for (k, (s, d)) in self.slip.iter_mut().zip(&self.desired).enumerate() {
             *s = [d[0] - s[0], d[1] - s[1]];
             if self.plan.support_weight(k) > 0.0 {
-                max = max.max(s[0].hypot(s[1]));
+                if want_max {
+                    max = max.max(s[0].hypot(s[1]));
+                }
             } else {
                 *s = [0.0; 2];
             }
@@ -792,6 +895,12 @@ impl MultiDirectForcing {
     /// the window. Afterwards the other halo rows of Δu are stale until the caller
     /// exchanges them.
     pub fn iterate_local(&mut self, fields: WindowFields<'_>) -> Result<(), IbmError> {
+        self.iterate(fields, true)
+    }
+
+    /// [`iterate_local`](Self::iterate_local), forming Δu only if `correct` (nothing reads
+    /// it after the last iteration of [`run_fixed`](Self::run_fixed)).
+    fn iterate(&mut self, fields: WindowFields<'_>, correct: bool) -> Result<(), IbmError> {
         let slab = self.require_begun()?;
         if !self.measured {
             return Err(IbmError::Protocol(
@@ -818,37 +927,50 @@ impl MultiDirectForcing {
         }
         self.plan
             .spread(&self.step_force, &mut self.fx, &mut self.fy)?;
+        self.iterations += 1;
+        self.measured = false;
+        if !correct {
+            return Ok(());
+        }
+        self.correction_dirty = true;
         let w0 = slab.own_in_window().start * nx;
         // f, hence Δu, is zero outside the cells spreading writes (zeroed at begin).
-        let plan = &self.plan;
         let (fx, fy) = (&self.fx, &self.fy);
         let rho = &fields.rho[w0..w0 + fx.len()];
         let w1 = w0 + fx.len();
         let (dux, duy) = (&mut self.dux[w0..w1], &mut self.duy[w0..w1]);
-        dux.par_chunks_mut(nx)
-            .zip(duy.par_chunks_mut(nx))
-            .enumerate()
-            .for_each(|(r, (du, dv))| {
-                let o = r * nx;
-                plan.for_row_cells(r, |c| {
-                    du[c] = fx[o + c] / (2.0 * rho[o + c]);
-                    dv[c] = fy[o + c] / (2.0 * rho[o + c]);
-                })
+        if self.plan.parallel() {
+            let plan = &self.plan;
+            dux.par_chunks_mut(nx)
+                .zip(duy.par_chunks_mut(nx))
+                .enumerate()
+                .for_each(|(r, (du, dv))| {
+                    let o = r * nx;
+                    plan.for_row_cells(r, |c| {
+                        du[c] = fx[o + c] / (2.0 * rho[o + c]);
+                        dv[c] = fy[o + c] / (2.0 * rho[o + c]);
+                    })
+                });
+        } else {
+            self.plan.for_entry_cells(|c| {
+                dux[c] = fx[c] / (2.0 * rho[c]);
+                duy[c] = fy[c] / (2.0 * rho[c]);
             });
+        }
         for &(k, o) in &self.images {
             let (src, dst) = (w0 + o * nx, k * nx);
             self.dux.copy_within(src..src + nx, dst);
             self.duy.copy_within(src..src + nx, dst);
         }
-        self.iterations += 1;
-        self.measured = false;
         Ok(())
     }
 
     /// [`MultiDirectForcing::run`] with a fixed number of iterations: the slip is measured
     /// locally before each iteration but not reduced over the ranks, and not measured after
     /// the last one (one interpolation pass and I + 1 reductions fewer per step); the
-    /// forces are the same bits as `run` with `tol = 0`.
+    /// forces are the same bits as `run` with `tol = 0`. The correction Δu of the last
+    /// iteration is not formed (nor exchanged): [`correction`](Self::correction) then
+    /// holds that of the iteration before.
     pub fn run_fixed<E: From<IbmError>>(
         &mut self,
         fields: WindowFields<'_>,
@@ -859,9 +981,13 @@ impl MultiDirectForcing {
             self.compute_gain(&mut exchange)?;
         }
         while self.iterations < n_iter {
-            self.measure_slip(fields)?;
-            self.iterate_local(fields)?;
-            exchange(&mut self.dux, &mut self.duy)?;
+            self.take_slips(fields, false)?;
+            // Δu after the last iteration would be read by nobody: not formed, not sent.
+            let last = self.iterations + 1 == n_iter;
+            self.iterate(fields, !last)?;
+            if !last {
+                exchange(&mut self.dux, &mut self.duy)?;
+            }
         }
         Ok(())
     }

@@ -58,24 +58,28 @@ pub fn particle_loads(
     }
     let pos = markers.positions();
     let ds = markers.arc_lengths();
-    Ok(markers
-        .particles()
-        .par_iter()
-        .map(|p| {
-            let (mut fx, mut fy, mut t) = (0.0, 0.0, 0.0);
-            for b in p.markers.clone() {
-                let f = [forces[b][0] * ds[b], forces[b][1] * ds[b]];
-                let r = [pos[b][0] - p.centre[0], pos[b][1] - p.centre[1]];
-                fx += f[0];
-                fy += f[1];
-                t += r[0] * f[1] - r[1] * f[0];
-            }
-            HydroLoad {
-                force: [-fx, -fy],
-                torque: -t,
-            }
-        })
-        .collect())
+    let one = |p: &super::markers::ParticleMarkers| {
+        let (mut fx, mut fy, mut t) = (0.0, 0.0, 0.0);
+        for b in p.markers.clone() {
+            let f = [forces[b][0] * ds[b], forces[b][1] * ds[b]];
+            let r = [pos[b][0] - p.centre[0], pos[b][1] - p.centre[1]];
+            fx += f[0];
+            fy += f[1];
+            t += r[0] * f[1] - r[1] * f[0];
+        }
+        HydroLoad {
+            force: [-fx, -fy],
+            torque: -t,
+        }
+    };
+    // Per particle independent sums: parallel only where there are many markers.
+    Ok(
+        if markers.len() < 8192 || rayon::current_num_threads() == 1 {
+            markers.particles().iter().map(one).collect()
+        } else {
+            markers.particles().par_iter().map(one).collect()
+        },
+    )
 }
 
 /// The internal-fluid load of a rigid particle, kept explicitly and lagged one step
