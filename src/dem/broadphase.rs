@@ -9,6 +9,10 @@
 
 use crate::geometry::Vec2;
 
+/// Up to this many particles, [`BroadPhase::pairs`] tests every pair instead of binning:
+/// the same pairs in the same order, without building a cell list.
+const BRUTE_FORCE_MAX: usize = 12;
+
 pub use crate::geometry::Aabb;
 
 /// Larger side length of a box, m.
@@ -56,6 +60,25 @@ impl BroadPhase {
         out.clear();
         let n = boxes.len();
         if n < 2 {
+            return;
+        }
+        if order.len() <= BRUTE_FORCE_MAX {
+            // A few particles (the sub-cycles' touching clusters): every pair, in the same
+            // order as the cell list gives (by the first's id, then the second's).
+            for (k, &i) in order.iter().enumerate() {
+                let start = out.len();
+                for &j in &order[k + 1..] {
+                    if ids[j] > ids[i] && boxes[i].overlaps(&boxes[j]) && keep(i, j) {
+                        out.push((i, j));
+                    }
+                }
+                for &j in &order[..k] {
+                    if ids[j] > ids[i] && boxes[i].overlaps(&boxes[j]) && keep(i, j) {
+                        out.push((i, j));
+                    }
+                }
+                out[start..].sort_unstable_by_key(|&(_, j)| ids[j]);
+            }
             return;
         }
         // Grid bounds and cell size, from the id-ordered traversal (order-independent maxima).

@@ -485,6 +485,8 @@ pub struct DemWorld {
     broad: BroadPhase,
     /// Candidate pairs of the last evaluation (storage indices, shift of the second, m).
     pairs: Vec<(usize, usize, Vec2)>,
+    /// Reused buffers of [`DemWorld::compute_forces`].
+    scratch: ForceScratch,
     potential: f64,
     forces_valid: bool,
     time: f64,
@@ -494,9 +496,21 @@ pub struct DemWorld {
     mask: Option<Vec<bool>>,
 }
 
+#[derive(Clone, Copy, Debug)]
 struct Accum {
     force: Vec2,
     torque: f64,
+}
+
+/// Buffers of one force evaluation, kept for the next.
+#[derive(Clone, Debug, Default)]
+struct ForceScratch {
+    acc: Vec<Accum>,
+    order: Vec<usize>,
+    boxes: Vec<crate::dem::Aabb>,
+    ids: Vec<u64>,
+    sizing: Vec<bool>,
+    binned: Vec<usize>,
 }
 
 impl DemWorld {
@@ -510,6 +524,7 @@ impl DemWorld {
             wall_history: ContactHistory::new(),
             broad: BroadPhase::new(),
             pairs: Vec::new(),
+            scratch: ForceScratch::default(),
             potential: 0.0,
             forces_valid: false,
             time: 0.0,
@@ -1065,23 +1080,31 @@ impl DemWorld {
     /// increasing id, each pair's regions in the order the geometry returns them.
     pub fn compute_forces(&mut self, dt: f64) {
         let n = self.store.len();
-        let mut acc: Vec<Accum> = (0..n)
-            .map(|_| Accum {
+        // Scratch kept between calls: the sub-cycles call this hundreds of times per LBM
+        // step for a few particles, where allocating these dominated.
+        let mut sc = std::mem::take(&mut self.scratch);
+        sc.acc.clear();
+        sc.acc.resize(
+            n,
+            Accum {
                 force: Vec2::zeros(),
                 torque: 0.0,
-            })
-            .collect();
+            },
+        );
+        let mut acc = std::mem::take(&mut sc.acc);
         let mut potential = 0.0;
         let mut stats = ContactStats::default();
         let cp = self.settings.contact;
-        let order: Vec<usize> = self.store.order_by_id().to_vec();
+        sc.order.clear();
+        sc.order.extend_from_slice(self.store.order_by_id());
+        let order = &sc.order;
         let ps = self.store.as_slice();
 
         // Walls.
         let mut new_walls = ContactHistory::new();
         let walls = self.settings.walls;
         let mask = self.mask.as_deref();
-        for &i in &order {
+        for &i in order {
             let p = &ps[i];
             if !p.is_mobile() || mask.is_some_and(|m| !m[i]) {
                 continue;
@@ -1113,9 +1136,12 @@ impl DemWorld {
         }
 
         // Particle pairs, sorted by (id_a, id_b).
-        let boxes: Vec<_> = ps.iter().map(|p| p.aabb).collect();
-        let ids: Vec<u64> = ps.iter().map(|p| p.id).collect();
-        let sizing: Vec<bool> = ps.iter().map(|p| !p.fixed).collect();
+        sc.boxes.clear();
+        sc.boxes.extend(ps.iter().map(|p| p.aabb));
+        sc.ids.clear();
+        sc.ids.extend(ps.iter().map(|p| p.id));
+        sc.sizing.clear();
+        sc.sizing.extend(ps.iter().map(|p| !p.fixed));
         let keep = |i: usize, j: usize| {
             let (a, b) = (&ps[i], &ps[j]);
             !(a.fixed && b.fixed)
@@ -1126,15 +1152,16 @@ impl DemWorld {
         // Under a mask (adaptive sub-cycling) only the flagged particles can pair: only they
         // go into the cell list (the same pairs as filtering afterwards, in the same order;
         // the sub-steps of a few touching particles no longer bin every particle).
-        let binned: Vec<usize> = match mask {
-            Some(m) => order.iter().copied().filter(|&i| m[i]).collect(),
-            None => order.clone(),
-        };
+        sc.binned.clear();
+        match mask {
+            Some(m) => sc.binned.extend(order.iter().copied().filter(|&i| m[i])),
+            None => sc.binned.extend_from_slice(order),
+        }
         self.broad.pairs_periodic(
-            &boxes,
-            &ids,
-            &binned,
-            &sizing,
+            &sc.boxes,
+            &sc.ids,
+            &sc.binned,
+            &sc.sizing,
             lengths,
             keep,
             &mut self.pairs,
@@ -1178,10 +1205,12 @@ impl DemWorld {
             new_pairs.push(key, states);
         }
 
-        for (p, a) in self.store.as_mut_slice().iter_mut().zip(acc) {
+        for (p, a) in self.store.as_mut_slice().iter_mut().zip(&acc) {
             p.contact_force = a.force;
             p.contact_torque = a.torque;
         }
+        sc.acc = acc;
+        self.scratch = sc;
         self.pair_history = new_pairs;
         self.wall_history = new_walls;
         self.potential = potential;
