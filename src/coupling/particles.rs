@@ -369,8 +369,12 @@ impl ParticleCoupling {
     /// The lattice cells within the stencil reach of box `b` (m), per periodic image:
     /// (first row, last row, first column, end column), global rows and columns. The rows
     /// of [`cells_needed`](Self::cells_needed) and [`ibm_partners`](Self::ibm_partners).
+    /// A marker lies in its particle's box (the box of this step's positions) and its
+    /// stencil reaches support/2 ≤ halo cells beyond it; one more cell covers rounding.
+    /// (The ghost regions use a wider reach, halo + 2 cells plus the skin, so every rank
+    /// these cells lie on holds the particle.)
     fn reach_cells(&self, b: &crate::dem::Aabb) -> Vec<(usize, usize, usize, usize)> {
-        let pad = (self.halo + 2) as f64;
+        let pad = (self.halo + 1) as f64;
         let (nx, ny) = (self.grid.nx as f64, self.grid.ny as f64);
         self.images(b, pad * self.h)
             .into_iter()
