@@ -65,14 +65,9 @@ impl BroadPhase {
         if order.len() <= BRUTE_FORCE_MAX {
             // A few particles (the sub-cycles' touching clusters): every pair, in the same
             // order as the cell list gives (by the first's id, then the second's).
-            for (k, &i) in order.iter().enumerate() {
+            for &i in order {
                 let start = out.len();
-                for &j in &order[k + 1..] {
-                    if ids[j] > ids[i] && boxes[i].overlaps(&boxes[j]) && keep(i, j) {
-                        out.push((i, j));
-                    }
-                }
-                for &j in &order[..k] {
+                for &j in order {
                     if ids[j] > ids[i] && boxes[i].overlaps(&boxes[j]) && keep(i, j) {
                         out.push((i, j));
                     }

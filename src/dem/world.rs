@@ -1091,7 +1091,7 @@ impl DemWorld {
                 torque: 0.0,
             },
         );
-        let mut acc = std::mem::take(&mut sc.acc);
+        let acc = &mut sc.acc;
         let mut potential = 0.0;
         let mut stats = ContactStats::default();
         let cp = self.settings.contact;
@@ -1205,11 +1205,10 @@ impl DemWorld {
             new_pairs.push(key, states);
         }
 
-        for (p, a) in self.store.as_mut_slice().iter_mut().zip(&acc) {
+        for (p, a) in self.store.as_mut_slice().iter_mut().zip(&sc.acc) {
             p.contact_force = a.force;
             p.contact_torque = a.torque;
         }
-        sc.acc = acc;
         self.scratch = sc;
         self.pair_history = new_pairs;
         self.wall_history = new_walls;
