@@ -157,8 +157,6 @@ pub struct ParticleCoupling {
     /// Fluid momentum inside each owned particle at the last IBM step (lattice units):
     /// [∫u_x dA, ∫u_y dA, ∫(r − x_c) × u dA]; travels with a migrating particle.
     inside_prev: BTreeMap<u64, Vec<f64>>,
-    /// Scratch of the inside-fluid sums.
-    clip_a: Vec<Vec2>,
     /// IBM partner ranks of this step (see `ibm_partners`).
     partners: Vec<usize>,
 }
@@ -193,6 +191,23 @@ const TAG_LOADS: i32 = 811;
 const FORCE_WORDS: usize = 4;
 /// Words of a routed inside-momentum row sum: particle id, row, m_x, m_y, l.
 const ROW_WORDS: usize = 5;
+
+/// `look(id)`, or the value remembered in `last` when `id` is the id looked up last: the
+/// loops over marker forces meet each particle's markers in a row, one lookup each.
+fn same_as_last(
+    last: &mut Option<(u64, usize)>,
+    id: u64,
+    look: impl FnOnce(u64) -> usize,
+) -> usize {
+    match *last {
+        Some((i, v)) if i == id => v,
+        _ => {
+            let v = look(id);
+            *last = Some((id, v));
+            v
+        }
+    }
+}
 
 impl ParticleCoupling {
     /// Set up the coupling of a case's particles to its lattice; `world` holds every
@@ -284,7 +299,6 @@ impl ParticleCoupling {
             win_rho: Vec::new(),
             n_sub: 0,
             inside_prev: BTreeMap::new(),
-            clip_a: Vec::new(),
             partners: Vec::new(),
         };
         pc.refresh_local_ids();
@@ -703,8 +717,9 @@ impl ParticleCoupling {
         let (h, nx) = (self.h, self.grid.nx);
         let (y0, y1) = (decomp.y0, decomp.y0 + decomp.ny);
         let mut out: Vec<Vec<f64>> = vec![Vec::new(); decomp.size];
-        let (mut lat, mut strip, mut phi): (Vec<Vec2>, Vec<Vec2>, Vec<f64>) =
+        let (mut lat, mut half, mut strip): (Vec<Vec2>, Vec<Vec2>, Vec<Vec2>) =
             (Vec::new(), Vec::new(), Vec::new());
+        let mut phi: Vec<f64> = Vec::new();
         for id in &self.local_ids {
             let p = self.world.particle(*id).expect("id from the store");
             let dest = self.owner_of(*id);
@@ -731,8 +746,8 @@ impl ParticleCoupling {
                     // The polygon clipped to this row's strip, and each cell's covered
                     // fraction φ_c in one pass over its edges.
                     let y = j as f64;
-                    crate::geometry::clip_half_plane(&lat, 1, y, false, &mut self.clip_a);
-                    crate::geometry::clip_half_plane(&self.clip_a, 1, y + 1.0, true, &mut strip);
+                    crate::geometry::clip_half_plane(&lat, 1, y, false, &mut half);
+                    crate::geometry::clip_half_plane(&half, 1, y + 1.0, true, &mut strip);
                     phi.clear();
                     phi.resize(i1 + 1 - i0, 0.0);
                     crate::geometry::column_areas(&strip, y, i0 as f64, &mut phi);
@@ -780,16 +795,9 @@ impl ParticleCoupling {
         let size = self.exchange.slabs().len();
         let mut out: Vec<Vec<f64>> = vec![vec![0.0]; size];
         // Home forces come grouped by particle (marker order): one owner lookup per particle.
-        let mut last: Option<(u64, usize)> = None;
+        let mut last = None;
         for hf in self.mdf.home_forces() {
-            let owner = match last {
-                Some((id, o)) if id == hf.particle => o,
-                _ => {
-                    let o = self.owner_of(hf.particle);
-                    last = Some((hf.particle, o));
-                    o
-                }
-            };
+            let owner = same_as_last(&mut last, hf.particle, |id| self.owner_of(id));
             out[owner].extend_from_slice(&[
                 hf.particle as f64,
                 hf.index as f64,
@@ -848,17 +856,9 @@ impl ParticleCoupling {
             .map(|pm| (pm.id, pm.markers.start))
             .collect();
         let mut forces = vec![[0.0f64; 2]; self.markers.len()];
-        let mut last: Option<(u64, usize)> = None;
+        let mut last = None;
         for q in all.chunks_exact(FORCE_WORDS) {
-            let id = q[0] as u64;
-            let start = match last {
-                Some((i, s)) if i == id => s,
-                _ => {
-                    let s = starts[&id];
-                    last = Some((id, s));
-                    s
-                }
-            };
+            let start = same_as_last(&mut last, q[0] as u64, |id| starts[&id]);
             forces[start + q[1] as usize] = [q[2], q[3]];
         }
         let lat = particle_loads(&self.markers, &forces)?;

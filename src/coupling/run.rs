@@ -708,7 +708,7 @@ fn write_summary(
     let mlups = derived.cells as f64 * steps.saturating_sub(start) as f64 / wall.max(1e-12) / 1e6;
     let drift = (m1 - m0) / m0;
     let stage_seconds: Vec<StageSeconds> = parallel::all_gather_f64(world, &stages.to_array())
-        .chunks(5)
+        .chunks(StageSeconds::COUNT)
         .map(StageSeconds::from_array)
         .collect();
     if world.rank() == 0 {

@@ -137,20 +137,6 @@ pub fn clipped_area_in_box(
     shoelace_area(buf)
 }
 
-/// Area of the part of `poly` with x0 ≤ x ≤ x1 (`a`, `b` are scratch, not `poly`): the x
-/// half of [`clipped_area_in_box`], for a polygon already clipped to a row strip.
-pub fn clipped_area_in_x(
-    poly: &[Vec2],
-    x0: f64,
-    x1: f64,
-    a: &mut Vec<Vec2>,
-    b: &mut Vec<Vec2>,
-) -> f64 {
-    clip_half_plane(poly, 0, x0, false, a);
-    clip_half_plane(a, 0, x1, true, b);
-    shoelace_area(b)
-}
-
 /// The area of `poly` (a polygon already clipped to a row strip, CCW positive) in each unit
 /// column [x0 + k, x0 + k + 1), k = 0..out.len(), added to `out`: the cut-cell fractions
 /// of one lattice row in lattice units, in one pass over the edges.
@@ -159,8 +145,8 @@ pub fn clipped_area_in_x(
 /// −∮ (y − y_ref) dx over the curve's part between them (the vertical pieces of that
 /// part's boundary add nothing to ∮ y dx): each edge adds −Δx · (y at the middle of its
 /// piece − y_ref) to every column its x-range crosses. Cost: the columns the edges
-/// span (≈ twice the row's width) instead of two clippings per cut cell
-/// ([`clipped_area_in_x`], the same areas up to round-off). `y_ref` (the strip's lower
+/// span (≈ twice the row's width) instead of two clippings per cut cell (the same
+/// areas up to round-off; the test compares with that clipping). `y_ref` (the strip's lower
 /// edge) keeps the terms small: a column fully inside a strip of height 1 gets exactly 1.
 pub fn column_areas(poly: &[Vec2], y_ref: f64, x0: f64, out: &mut [f64]) {
     let n = poly.len();
@@ -191,6 +177,20 @@ pub fn column_areas(poly: &[Vec2], y_ref: f64, x0: f64, out: &mut [f64]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Area of the part of `poly` with x0 ≤ x ≤ x1 by clipping (`a`, `b` are scratch):
+    /// the reference for [`column_areas`].
+    fn clipped_area_in_x(
+        poly: &[Vec2],
+        x0: f64,
+        x1: f64,
+        a: &mut Vec<Vec2>,
+        b: &mut Vec<Vec2>,
+    ) -> f64 {
+        clip_half_plane(poly, 0, x0, false, a);
+        clip_half_plane(a, 0, x1, true, b);
+        shoelace_area(b)
+    }
 
     #[test]
     fn column_areas_match_clipping_per_cell_for_a_concave_polygon() {

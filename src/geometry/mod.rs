@@ -30,8 +30,7 @@ mod predicates;
 pub type Vec2 = nalgebra::Vector2<f64>;
 
 pub use distance::{
-    clip_half_plane, clipped_area_in_box, clipped_area_in_x, column_areas, polygon_gap,
-    shoelace_area,
+    clip_half_plane, clipped_area_in_box, column_areas, polygon_gap, shoelace_area,
 };
 pub use overlap::{
     halfplane_overlaps, halfplane_overlaps_into, polygon_overlaps, polygon_overlaps_into,

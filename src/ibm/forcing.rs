@@ -112,6 +112,30 @@ pub struct StencilPlan {
 /// more than it saves (and the results are the same bits either way).
 const PAR_MIN_MARKERS: usize = 8192;
 
+/// Whether a per-marker loop over `n` markers should run in parallel.
+fn worth_parallel(n: usize) -> bool {
+    rayon::current_num_threads() > 1 && n >= PAR_MIN_MARKERS
+}
+
+impl Entry {
+    /// Call `f(cell, k, a)` for the own-row cells of this stencil (cell = `r * nx +
+    /// column` among the own rows; stencil row k, column a), rows outer, columns inner.
+    #[inline]
+    fn for_own_cells(&self, w: usize, nx: usize, mut f: impl FnMut(usize, usize, usize)) {
+        for k in 0..w {
+            if self.orows[k] == NONE {
+                continue;
+            }
+            let o = self.orows[k] as usize * nx;
+            for a in 0..w {
+                if self.cols[a] != NONE {
+                    f(o + self.cols[a] as usize, k, a);
+                }
+            }
+        }
+    }
+}
+
 /// The stencil of marker `b` on `slab`, or `None` if the marker is not active there.
 fn resolve(
     slab: &Slab,
@@ -200,7 +224,7 @@ impl StencilPlan {
         self.kernel = kernel;
         self.entries.clear();
         self.n_markers = markers.len();
-        if rayon::current_num_threads() == 1 || markers.len() < PAR_MIN_MARKERS {
+        if !worth_parallel(markers.len()) {
             // Small sets: a parallel resolve costs more in hand-overs than it saves.
             for b in 0..markers.len() {
                 if let Some(e) = resolve(&slab, kernel, markers, b)? {
@@ -313,12 +337,7 @@ impl StencilPlan {
     fn for_entry_cells(&self, mut f: impl FnMut(usize)) {
         let (w, nx) = (self.kernel.support(), self.nx());
         for e in &self.entries {
-            for &r in e.orows[..w].iter().filter(|&&r| r != NONE) {
-                let o = r as usize * nx;
-                for &c in e.cols[..w].iter().filter(|&&c| c != NONE) {
-                    f(o + c as usize);
-                }
-            }
+            e.for_own_cells(w, nx, |c, _, _| f(c));
         }
     }
 
@@ -338,7 +357,7 @@ impl StencilPlan {
 
     /// Whether the per-marker loops of this plan should run in parallel.
     fn parallel(&self) -> bool {
-        rayon::current_num_threads() > 1 && self.entries.len() >= PAR_MIN_MARKERS
+        worth_parallel(self.entries.len())
     }
 
     fn nx(&self) -> usize {
@@ -487,15 +506,11 @@ impl StencilPlan {
             // each term is the same product as in the row-parallel loop below (same bits).
             for (e, f) in self.entries.iter().zip(forces) {
                 let c = [f[0] * e.ds, f[1] * e.ds];
-                for k in (0..w).filter(|&k| e.orows[k] != NONE) {
-                    let (o, wy) = (e.orows[k] as usize * nx, e.wy[k]);
-                    for a in (0..w).filter(|&a| e.cols[a] != NONE) {
-                        let wt = wy * e.wx[a];
-                        let col = o + e.cols[a] as usize;
-                        fx[col] += c[0] * wt;
-                        fy[col] += c[1] * wt;
-                    }
-                }
+                e.for_own_cells(w, nx, |cell, k, a| {
+                    let wt = e.wy[k] * e.wx[a];
+                    fx[cell] += c[0] * wt;
+                    fy[cell] += c[1] * wt;
+                });
             }
             return Ok(());
         }
@@ -523,9 +538,7 @@ impl StencilPlan {
             });
         Ok(())
     }
-}
 
-impl StencilPlan {
     /// Spread every active marker's s_b h with its kernel weights into `out` (own rows,
     /// row-major `own.ny × nx`): out(x) += Σ_b s_b h D(x − X_b), each cell adding its
     /// markers in marker order, the x component of [`StencilPlan::spread`] of unit forces
@@ -535,27 +548,22 @@ impl StencilPlan {
         if nx == 0 {
             return;
         }
-        let add = |e: &Entry, k: usize, row: &mut [f64]| {
-            let c = 1.0 * e.ds;
-            let wy = e.wy[k];
-            for a in (0..w).filter(|&a| e.cols[a] != NONE) {
-                row[e.cols[a] as usize] += c * (wy * e.wx[a]);
-            }
-        };
         if self.parallel() {
             out.par_chunks_mut(nx).enumerate().for_each(|(r, row)| {
                 let items =
                     &self.row_items[self.row_start[r] as usize..self.row_start[r + 1] as usize];
                 for &(i, k) in items {
-                    add(&self.entries[i as usize], k as usize, row);
+                    let e = &self.entries[i as usize];
+                    let (c, wy) = (1.0 * e.ds, e.wy[k as usize]);
+                    for a in (0..w).filter(|&a| e.cols[a] != NONE) {
+                        row[e.cols[a] as usize] += c * (wy * e.wx[a]);
+                    }
                 }
             });
         } else {
             for e in &self.entries {
-                for k in (0..w).filter(|&k| e.orows[k] != NONE) {
-                    let o = e.orows[k] as usize * nx;
-                    add(e, k, &mut out[o..o + nx]);
-                }
+                let c = 1.0 * e.ds;
+                e.for_own_cells(w, nx, |cell, k, a| out[cell] += c * (e.wy[k] * e.wx[a]));
             }
         }
     }
@@ -777,17 +785,17 @@ impl MultiDirectForcing {
             // Same shape as the last (successful) step: only the cells its plan spread to
             // are non-zero in the own rows; the other window rows (halo and images) are few.
             let w0 = own_w.start * nx;
-            let (fx, fy) = (&mut self.fx, &mut self.fy);
+            let dirty = self.correction_dirty;
+            let (fx, fy, dux, duy) = (&mut self.fx, &mut self.fy, &mut self.dux, &mut self.duy);
             self.plan.for_entry_cells(|c| {
                 fx[c] = 0.0;
                 fy[c] = 0.0;
-            });
-            if self.correction_dirty {
-                let (dux, duy) = (&mut self.dux, &mut self.duy);
-                self.plan.for_entry_cells(|c| {
+                if dirty {
                     dux[w0 + c] = 0.0;
                     duy[w0 + c] = 0.0;
-                });
+                }
+            });
+            if dirty {
                 for k in (0..slab.window.ny).filter(|k| !own_w.contains(k)) {
                     self.dux[k * nx..(k + 1) * nx].fill(0.0);
                     self.duy[k * nx..(k + 1) * nx].fill(0.0);

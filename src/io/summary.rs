@@ -67,8 +67,11 @@ pub struct StageSeconds {
 }
 
 impl StageSeconds {
+    /// Number of stages.
+    pub const COUNT: usize = 5;
+
     /// The stages as (name, seconds), in loop order.
-    pub fn named(&self) -> [(&'static str, f64); 5] {
+    pub fn named(&self) -> [(&'static str, f64); Self::COUNT] {
         [
             ("dem", self.dem),
             ("fields", self.fields),
@@ -78,8 +81,8 @@ impl StageSeconds {
         ]
     }
 
-    /// The stages as five numbers (for gathering), in [`StageSeconds::named`] order.
-    pub fn to_array(&self) -> [f64; 5] {
+    /// The stages as numbers (for gathering), in [`StageSeconds::named`] order.
+    pub fn to_array(&self) -> [f64; Self::COUNT] {
         self.named().map(|(_, v)| v)
     }
 
