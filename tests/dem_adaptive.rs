@@ -106,6 +106,12 @@ fn activity_flags_pairs_within_two_skins_and_walls_within_one() {
     let mut w = w0.clone();
     assert_eq!(w.activity(0.8e-3), vec![true, true]);
     assert_eq!(w.activity(0.7e-3), vec![false, false]);
+    // The pair that made them active is listed (ids in order), and only that pair: the
+    // parallel layer sends sub-step updates to the owners of listed partners alone.
+    let ids: Vec<u64> = w.store().as_slice().iter().map(|p| p.id).collect();
+    let (lo, hi) = (ids[0].min(ids[1]), ids[0].max(ids[1]));
+    assert_eq!(w.activity_pairs(0.8e-3).1, vec![(lo, hi)]);
+    assert!(w.activity_pairs(0.7e-3).1.is_empty());
     // A wall: lowest vertex 2 mm above the bottom (hexagon with a vertex down at θ = −π/2).
     let mut near = world(&[(Vec2::new(0.05, 0.0070), Vec2::zeros())]);
     let low = near.store().as_slice()[0]
@@ -114,5 +120,7 @@ fn activity_flags_pairs_within_two_skins_and_walls_within_one() {
         .map(|v| v.y)
         .fold(f64::INFINITY, f64::min);
     assert_eq!(near.activity(low + 1e-6), vec![true]);
+    // Active by a wall: no pair.
+    assert!(near.activity_pairs(low + 1e-6).1.is_empty());
     assert_eq!(near.activity(low - 1e-6), vec![false]);
 }

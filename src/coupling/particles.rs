@@ -341,8 +341,10 @@ impl ParticleCoupling {
             .select(comm, &mut self.world, &mut self.inside_prev, self.dt)?;
         // Sub-cycle only the particles that may touch something within this step (the
         // others' contact force is zero, so one step integrates them).
-        let active = self.world.activity(self.exchange.skin());
-        let participate = self.exchange.begin_substeps(comm, &self.world, &active);
+        let (active, near) = self.world.activity_pairs(self.exchange.skin());
+        let participate = self
+            .exchange
+            .begin_substeps(comm, &self.world, &active, &near);
         tracing::debug!(
             "DEM: {} of {} local particles sub-cycle (skin {:.3e} m)",
             active.iter().filter(|a| **a).count(),

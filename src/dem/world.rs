@@ -717,6 +717,14 @@ impl DemWorld {
     /// is symmetric in the pair and uses only the pair's own states, so every rank holding
     /// both particles flags them alike.
     pub fn activity(&mut self, skin: f64) -> Vec<bool> {
+        self.activity_pairs(skin).0
+    }
+
+    /// [`DemWorld::activity`] with the pairs that made particles active: the ids (a, b),
+    /// a < b, of every pair whose polygons come within 2·skin, in the broad phase's
+    /// order. A pair not listed cannot touch during the step, so the parallel layer sends
+    /// a sub-cycling particle's states only to the owners of its listed partners.
+    pub fn activity_pairs(&mut self, skin: f64) -> (Vec<bool>, Vec<(u64, u64)>) {
         let n = self.store.len();
         let mut active = vec![false; n];
         let order: Vec<usize> = self.store.order_by_id().to_vec();
@@ -752,6 +760,7 @@ impl DemWorld {
         let sizing: Vec<bool> = ps.iter().map(|p| !p.fixed).collect();
         let keep = |i: usize, j: usize| !(ps[i].fixed && ps[j].fixed);
         let mut pairs = Vec::new();
+        let mut near = Vec::new();
         let lengths = self.settings.periodic.lengths(&self.settings.domain);
         self.broad
             .pairs_periodic(&boxes, &ids, &order, &sizing, lengths, keep, &mut pairs);
@@ -766,9 +775,11 @@ impl DemWorld {
             if crate::geometry::polygon_gap(&ps[i].world_vertices, vb) <= 2.0 * skin {
                 active[i] = true;
                 active[j] = true;
+                let (a, b) = (ps[i].id, ps[j].id);
+                near.push((a.min(b), a.max(b)));
             }
         }
-        active
+        (active, near)
     }
 
     /// One outer step with sub-cycling only where contacts are possible (the coupled runs'

@@ -18,14 +18,16 @@
 //! * **Migration.** When a centroid leaves the slab, the old owner sends the particle's
 //!   state, its contact histories (pairs and walls) and the coupling's per-particle
 //!   payload (the lagged inside-fluid sums) to the new owner.
-//! * **Sub-cycles.** After every DEM drift each owner sends the new (x, θ, V, ω) of its
-//!   particles to the ranks holding ghosts of them (point-to-point, partners known from the
-//!   selection); and once more after the last kick, so the IBM sees the final velocities.
+//! * **Sub-cycles.** After every DEM drift each owner sends the new (x, θ, V, ω) of a
+//!   sub-cycling particle to the ranks owning a particle that may touch it in this step
+//!   (a pair closer than 2s at its start; point-to-point, partners known from the
+//!   selection). A cluster of touching particles on one rank sub-cycles without messages.
+//!   After the last kick every ghost is refreshed, so the IBM sees the final velocities.
 //!
 //! Per LBM step: one max-reduction (2P + 2 f64), one all-to-all count exchange and one
 //! variable all-to-all (ghost records of 7 words and migrants as JSON, packed together),
-//! one small handshake per partner; per sub-step: 6 f64 per sub-cycling ghost to its
-//! holder. The communication model in ARCHITECTURE.md counts it.
+//! one small handshake per partner; per sub-step: 6 f64 per sub-cycling ghost to each
+//! holder that owns one of its possible contact partners. The communication model in ARCHITECTURE.md counts it.
 
 use std::collections::{BTreeMap, HashMap};
 
@@ -448,31 +450,50 @@ impl ParticleExchange {
             .ok_or_else(|| ExchangeError::Migration(format!("unknown particle id {id}")))
     }
 
-    /// Before the sub-cycles of a step: tell the ghost holders which of their ghosts
-    /// sub-cycle (`active`, by storage index, from [`DemWorld::activity`]) and learn the
-    /// same from the owners (one small message per partner). Returns whether this rank
-    /// takes part in the sub-cycles (it owns an active particle or holds an active ghost).
+    /// Before the sub-cycles of a step: tell each ghost holder which of its ghosts this
+    /// rank will update after every sub-step drift, and learn the same from the owners (one
+    /// small message per partner). A sub-cycling particle a goes to rank r only when a pair
+    /// (a, b) of `near` (from [`DemWorld::activity_pairs`]) has b owned by r: r computes
+    /// the forces on its own particles only, and a pair not in `near` cannot touch during
+    /// the step, so a ghost that is not updated there (left at its state at the start of
+    /// the step, within the skin of its true path) contributes exactly nothing, as on one
+    /// rank. Clusters of touching particles held by one rank then sub-cycle without
+    /// messages, and the other ranks do not wait for them. Returns whether this rank takes
+    /// part in the sub-cycles (it owns an active particle or receives sub-step updates).
     /// Collective over the partners.
     pub fn begin_substeps(
         &mut self,
         comm: &SimpleCommunicator,
         world: &DemWorld,
         active: &[bool],
+        near: &[(u64, u64)],
     ) -> bool {
         let ps = world.store().as_slice();
-        let mine: std::collections::HashSet<u64> = ps
+        let me = self.rank;
+        let mine = ps
             .iter()
             .zip(active)
-            .filter(|(p, a)| **a && p.role == Role::Owned)
-            .map(|(p, _)| p.id)
-            .collect();
+            .any(|(p, a)| *a && p.role == Role::Owned);
+        // (owned particle, rank owning one of its near partners).
+        let mut needed: std::collections::HashSet<(u64, usize)> = Default::default();
+        for &(a, b) in near {
+            let (oa, ob) = (self.owners.get(&a), self.owners.get(&b));
+            if let (Some(&oa), Some(&ob)) = (oa, ob) {
+                if oa == me && ob != me {
+                    needed.insert((a, ob));
+                }
+                if ob == me && oa != me {
+                    needed.insert((b, oa));
+                }
+            }
+        }
         let lists: Vec<Vec<u64>> = self
             .send_to
             .iter()
-            .map(|(_, ids)| {
+            .map(|(r, ids)| {
                 // [count, ids…]: never an empty message.
                 let mut v = vec![0u64];
-                v.extend(ids.iter().filter(|id| mine.contains(id)));
+                v.extend(ids.iter().filter(|id| needed.contains(&(**id, *r))));
                 v[0] = (v.len() - 1) as u64;
                 v
             })
@@ -510,7 +531,7 @@ impl ParticleExchange {
             .filter(|(_, v)| v[0] > 0)
             .map(|((r, _), v)| (*r, v[1..].to_vec()))
             .collect();
-        !mine.is_empty() || !self.recv_active.is_empty()
+        mine || !self.recv_active.is_empty()
     }
 
     /// Send the current (x, θ, V, ω) of the owned particles to the ranks holding ghosts of
