@@ -61,7 +61,8 @@ fn all_flagged_is_the_full_scheme_bit_for_bit() {
     for _ in 0..40 {
         a.advance(dt).unwrap();
         let flags = vec![true; b.store().len()];
-        b.advance_adaptive(dt, flags, true, &mut |_| {}).unwrap();
+        b.advance_adaptive(dt, flags.into(), true, &mut |_| {})
+            .unwrap();
         touched |= !a.pair_history().is_empty();
         assert_eq!(states(&a), states(&b));
     }
@@ -77,7 +78,8 @@ fn a_free_particle_takes_one_exact_step() {
         a.advance(dt).unwrap();
         let flags = b.activity(1e-3);
         assert_eq!(flags, vec![false], "far from everything: not flagged");
-        b.advance_adaptive(dt, flags, false, &mut |_| {}).unwrap();
+        b.advance_adaptive(dt, flags.into(), false, &mut |_| {})
+            .unwrap();
     }
     let (pa, pb) = (&a.store().as_slice()[0], &b.store().as_slice()[0]);
     assert!(
@@ -110,8 +112,8 @@ fn activity_flags_pairs_within_two_skins_and_walls_within_one() {
     // parallel layer sends sub-step updates to the owners of listed partners alone.
     let ids: Vec<u64> = w.store().as_slice().iter().map(|p| p.id).collect();
     let (lo, hi) = (ids[0].min(ids[1]), ids[0].max(ids[1]));
-    assert_eq!(w.activity_pairs(0.8e-3).1, vec![(lo, hi)]);
-    assert!(w.activity_pairs(0.7e-3).1.is_empty());
+    assert_eq!(w.activity_pairs(0.8e-3).near, vec![(lo, hi)]);
+    assert!(w.activity_pairs(0.7e-3).near.is_empty());
     // A wall: lowest vertex 2 mm above the bottom (hexagon with a vertex down at θ = −π/2).
     let mut near = world(&[(Vec2::new(0.05, 0.0070), Vec2::zeros())]);
     let low = near.store().as_slice()[0]
@@ -121,6 +123,42 @@ fn activity_flags_pairs_within_two_skins_and_walls_within_one() {
         .fold(f64::INFINITY, f64::min);
     assert_eq!(near.activity(low + 1e-6), vec![true]);
     // Active by a wall: no pair.
-    assert!(near.activity_pairs(low + 1e-6).1.is_empty());
+    assert!(near.activity_pairs(low + 1e-6).near.is_empty());
     assert_eq!(near.activity(low - 1e-6), vec![false]);
+}
+
+#[test]
+fn separation_bound_skips_only_what_cannot_touch_bit_for_bit() {
+    // Two hexagons 0.55 mm apart closing at 1 m/s (they touch in the middle of the sixth
+    // step, so a bound that ignored the motion would miss the contact), a
+    // third falling onto the floor. `a` gets the pair separations of `activity_pairs`, so
+    // its sub-steps skip the clipping of a pair until its vertices may have closed the gap;
+    // `b` gets the flags alone and clips every candidate pair. The skin is the coupling's
+    // rule, 3 v_max Δt.
+    let bodies = [
+        (Vec2::new(0.040, 0.05), Vec2::new(0.5, 0.0)),
+        (Vec2::new(0.05055, 0.05), Vec2::new(-0.5, 0.0)),
+        (Vec2::new(0.08, 0.0052), Vec2::new(0.0, -0.2)),
+    ];
+    let (mut a, mut b) = (world(&bodies), world(&bodies));
+    let dt = 1e-4;
+    let skin = 3.0 * 0.5 * dt;
+    let (mut flagged_apart, mut touched) = (false, false);
+    for _ in 0..40 {
+        let act = a.activity_pairs(skin);
+        let flags = b.activity(skin);
+        assert_eq!(act.flags, flags);
+        let near = !act.near.is_empty();
+        a.advance_adaptive(dt, act, true, &mut |_| {}).unwrap();
+        b.advance_adaptive(dt, flags.into(), true, &mut |_| {})
+            .unwrap();
+        flagged_apart |= near && a.pair_history().is_empty();
+        touched |= !a.pair_history().is_empty();
+        assert_eq!(states(&a), states(&b));
+    }
+    assert!(
+        flagged_apart,
+        "no step sub-cycled the pair before contact: the bound was never used"
+    );
+    assert!(touched, "the pair never collided: the test proves nothing");
 }

@@ -341,20 +341,20 @@ impl ParticleCoupling {
             .select(comm, &mut self.world, &mut self.inside_prev, self.dt)?;
         // Sub-cycle only the particles that may touch something within this step (the
         // others' contact force is zero, so one step integrates them).
-        let (active, near) = self.world.activity_pairs(self.exchange.skin());
-        let participate = self
-            .exchange
-            .begin_substeps(comm, &self.world, &active, &near);
+        let activity = self.world.activity_pairs(self.exchange.skin());
+        let participate =
+            self.exchange
+                .begin_substeps(comm, &self.world, &activity.flags, &activity.near);
         tracing::debug!(
             "DEM: {} of {} local particles sub-cycle (skin {:.3e} m)",
-            active.iter().filter(|a| **a).count(),
-            active.len(),
+            activity.flags.iter().filter(|a| **a).count(),
+            activity.flags.len(),
             self.exchange.skin()
         );
         let ex = &mut self.exchange;
         self.n_sub = self
             .world
-            .advance_adaptive(self.dt, active, participate, &mut |w| {
+            .advance_adaptive(self.dt, activity, participate, &mut |w| {
                 ex.update_active_ghosts(comm, w)
             })?;
         self.exchange.update_ghosts(comm, &mut self.world);

@@ -494,12 +494,77 @@ pub struct DemWorld {
     stats: ContactStats,
     /// During [`DemWorld::advance_adaptive`]: the particles (storage index) that sub-cycle.
     mask: Option<Vec<bool>>,
+    /// During [`DemWorld::advance_adaptive`]: the separations at the step's start.
+    separations: Option<Separations>,
 }
 
 #[derive(Clone, Copy, Debug)]
 struct Accum {
     force: Vec2,
     torque: f64,
+}
+
+/// What [`DemWorld::activity_pairs`] found at the start of an outer step: which particles
+/// sub-cycle, and how far apart the pairs that may touch were.
+#[derive(Clone, Debug, Default)]
+pub struct Activity {
+    /// Per particle (storage index): it may touch something during the step.
+    pub flags: Vec<bool>,
+    /// Ids (a, b), a < b, of the pairs whose polygons came within 2·skin, in the broad
+    /// phase's order.
+    pub near: Vec<(u64, u64)>,
+    /// Separation of each `near` pair at the start of the step, m (0 if overlapping; the
+    /// smallest over periodic images).
+    gaps: Vec<f64>,
+    /// Lower bound of every other pair's separation, m (2·skin; 0 when unknown).
+    far: f64,
+}
+
+impl From<Vec<bool>> for Activity {
+    /// Flags alone: no separation known, every candidate pair is tested in full.
+    fn from(flags: Vec<bool>) -> Self {
+        Activity {
+            flags,
+            ..Default::default()
+        }
+    }
+}
+
+/// During the sub-cycles: what proves a candidate pair apart without the overlap clipping.
+/// A vertex of particle i has moved at most d_i = |x_i − x_i⁰| + |θ_i − θ_i⁰| r_i since the
+/// step's start (r_i its circumradius), so the separation of a pair is at least
+/// g⁰ − d_a − d_b: when that is positive the polygons are disjoint and the clipping would
+/// find no region. Skipping it changes no bit.
+#[derive(Clone, Debug, Default)]
+struct Separations {
+    /// (pair ids, separation at the start), sorted by ids.
+    gaps: Vec<((u64, u64), f64)>,
+    far: f64,
+    /// (x⁰, θ⁰) per storage index.
+    start: Vec<(Vec2, f64)>,
+}
+
+/// Rounding allowance of the separation test, relative to the pair's circumradii (vertex
+/// coordinates and the gap carry errors of order 1e-16 of the coordinates; this is far
+/// above that and far below any contact scale).
+const SEPARATION_SLACK: f64 = 1e-9;
+
+impl Separations {
+    /// Whether particles i and j (storage indices) are provably disjoint now.
+    fn apart(&self, ps: &[Particle], i: usize, j: usize, settings: &DemSettings) -> bool {
+        let (a, b) = (&ps[i], &ps[j]);
+        let key = (a.id.min(b.id), a.id.max(b.id));
+        let gap = match self.gaps.binary_search_by(|x| x.0.cmp(&key)) {
+            Ok(k) => self.gaps[k].1,
+            Err(_) => self.far,
+        };
+        let moved = |p: &Particle, k: usize| {
+            let (x0, t0) = self.start[k];
+            let d = settings.periodic.min_image(&settings.domain, p.pos - x0);
+            d.norm() + (p.theta - t0).abs() * p.radius
+        };
+        gap - moved(a, i) - moved(b, j) > SEPARATION_SLACK * (a.radius + b.radius)
+    }
 }
 
 /// Buffers of one force evaluation, kept for the next.
@@ -531,6 +596,7 @@ impl DemWorld {
             steps: 0,
             stats: ContactStats::default(),
             mask: None,
+            separations: None,
         })
     }
 
@@ -717,14 +783,14 @@ impl DemWorld {
     /// is symmetric in the pair and uses only the pair's own states, so every rank holding
     /// both particles flags them alike.
     pub fn activity(&mut self, skin: f64) -> Vec<bool> {
-        self.activity_pairs(skin).0
+        self.activity_pairs(skin).flags
     }
 
-    /// [`DemWorld::activity`] with the pairs that made particles active: the ids (a, b),
-    /// a < b, of every pair whose polygons come within 2·skin, in the broad phase's
-    /// order. A pair not listed cannot touch during the step, so the parallel layer sends
-    /// a sub-cycling particle's states only to the owners of its listed partners.
-    pub fn activity_pairs(&mut self, skin: f64) -> (Vec<bool>, Vec<(u64, u64)>) {
+    /// [`DemWorld::activity`] with the pairs that made particles active and their
+    /// separations. A pair not listed cannot touch during the step, so the parallel layer
+    /// sends a sub-cycling particle's states only to the owners of its listed partners,
+    /// and [`DemWorld::advance_adaptive`] clips a pair only once it may have closed its gap.
+    pub fn activity_pairs(&mut self, skin: f64) -> Activity {
         let n = self.store.len();
         let mut active = vec![false; n];
         let order: Vec<usize> = self.store.order_by_id().to_vec();
@@ -761,6 +827,7 @@ impl DemWorld {
         let keep = |i: usize, j: usize| !(ps[i].fixed && ps[j].fixed);
         let mut pairs = Vec::new();
         let mut near = Vec::new();
+        let mut gaps = Vec::new();
         let lengths = self.settings.periodic.lengths(&self.settings.domain);
         self.broad
             .pairs_periodic(&boxes, &ids, &order, &sizing, lengths, keep, &mut pairs);
@@ -772,31 +839,47 @@ impl DemWorld {
                 shifted = ps[j].world_vertices.iter().map(|v| v + shift).collect();
                 &shifted
             };
-            if crate::geometry::polygon_gap(&ps[i].world_vertices, vb) <= 2.0 * skin {
+            let gap = crate::geometry::polygon_gap(&ps[i].world_vertices, vb);
+            if gap <= 2.0 * skin {
                 active[i] = true;
                 active[j] = true;
                 let (a, b) = (ps[i].id, ps[j].id);
                 near.push((a.min(b), a.max(b)));
+                gaps.push(gap.max(0.0));
             }
         }
-        (active, near)
+        Activity {
+            flags: active,
+            near,
+            gaps,
+            far: 2.0 * skin,
+        }
     }
 
     /// One outer step with sub-cycling only where contacts are possible (the coupled runs'
-    /// integrator): the mobile particles not in `active` (see [`DemWorld::activity`]) cannot
+    /// integrator): the mobile particles not flagged in `activity` (see
+    /// [`DemWorld::activity_pairs`]; flags alone convert into it) cannot
     /// touch anything during the step, so their contact force is zero and one
     /// velocity-Verlet step of `dt_outer` integrates their constant force exactly as n_sub
     /// short ones would (up to rounding); the `active` ones take the n_sub sub-cycles of
     /// [`DemWorld::advance_synced`], with `sync` after every drift, their pair forces
     /// evaluated among active particles only. `participate = false` skips the sub-cycle
-    /// loop on a process with nothing to sub-cycle (the clock still advances alike).
+    /// loop on a process with nothing to sub-cycle (the clock still advances alike). With
+    /// the separations of `activity`, a candidate pair is clipped only once its vertices
+    /// may have closed the pair's gap (see `Separations`; the same bits).
     pub fn advance_adaptive(
         &mut self,
         dt_outer: f64,
-        active: Vec<bool>,
+        activity: Activity,
         participate: bool,
         sync: &mut dyn FnMut(&mut DemWorld),
     ) -> Result<usize, DemError> {
+        let Activity {
+            flags: active,
+            near,
+            gaps,
+            far,
+        } = activity;
         assert_eq!(active.len(), self.store.len(), "one flag per particle");
         self.store_previous_velocities_for(dt_outer);
         let n = self.n_sub_for(dt_outer);
@@ -810,6 +893,19 @@ impl DemWorld {
         self.drift(dt_outer);
         self.kick(0.5 * dt_outer);
         self.mask = Some(active);
+        let mut sep: Vec<((u64, u64), f64)> = near.into_iter().zip(gaps).collect();
+        sep.sort_by(|x, y| x.0.cmp(&y.0).then(x.1.total_cmp(&y.1)));
+        sep.dedup_by_key(|x| x.0);
+        self.separations = Some(Separations {
+            gaps: sep,
+            far,
+            start: self
+                .store
+                .as_slice()
+                .iter()
+                .map(|p| (p.pos, p.theta))
+                .collect(),
+        });
         let mut result = Ok(());
         for _ in 0..n {
             if participate {
@@ -823,6 +919,7 @@ impl DemWorld {
             }
         }
         self.mask = None;
+        self.separations = None;
         result.and_then(|()| self.check_finite()).map(|()| n)
     }
 
@@ -1180,6 +1277,13 @@ impl DemWorld {
         stats.candidate_pairs = self.pairs.len();
         let mut new_pairs = ContactHistory::new();
         for &(i, j, shift) in &self.pairs {
+            if self
+                .separations
+                .as_ref()
+                .is_some_and(|s| s.apart(ps, i, j, &self.settings))
+            {
+                continue;
+            }
             let a = &ps[i];
             // Through a periodic face: b's image next to a (the pair's geometry, force and
             // history are those of the shifted pair).
