@@ -28,7 +28,8 @@ use crate::dem::friction::{
 use crate::dem::particle::{Particle, ParticleStore, Role, StoreError};
 use crate::dem::timestep::{critical_time_step, TimeStepEstimate, DEFAULT_SAFETY};
 use crate::geometry::{
-    halfplane_overlaps, polygon_overlaps, GeometryError, OverlapRegion, Polygon, Vec2,
+    halfplane_overlaps_into, polygon_overlaps_into, GeometryError, OverlapRegion, OverlapScratch,
+    Polygon, Vec2,
 };
 
 /// The time-evolving part of one particle (see [`DemWorld::export_state`]).
@@ -576,6 +577,10 @@ struct ForceScratch {
     ids: Vec<u64>,
     sizing: Vec<bool>,
     binned: Vec<usize>,
+    overlap: OverlapScratch,
+    regions: Vec<OverlapRegion>,
+    pairs_next: ContactHistory,
+    walls_next: ContactHistory,
 }
 
 impl DemWorld {
@@ -1209,7 +1214,11 @@ impl DemWorld {
         let ps = self.store.as_slice();
 
         // Walls.
-        let mut new_walls = ContactHistory::new();
+        // The histories of this evaluation reuse the buffers of the one before last.
+        let mut new_walls = std::mem::take(&mut sc.walls_next);
+        new_walls.clear();
+        let mut new_pairs = std::mem::take(&mut sc.pairs_next);
+        new_pairs.clear();
         let walls = self.settings.walls;
         let mask = self.mask.as_deref();
         for &i in order {
@@ -1226,7 +1235,14 @@ impl DemWorld {
                 if dist > p.radius {
                     continue;
                 }
-                let regions = halfplane_overlaps(&p.world_vertices, pt, nrm);
+                halfplane_overlaps_into(
+                    &p.world_vertices,
+                    pt,
+                    nrm,
+                    &mut sc.overlap,
+                    &mut sc.regions,
+                );
+                let regions = &sc.regions;
                 if regions.is_empty() {
                     continue;
                 }
@@ -1275,7 +1291,6 @@ impl DemWorld {
             &mut self.pairs,
         );
         stats.candidate_pairs = self.pairs.len();
-        let mut new_pairs = ContactHistory::new();
         for &(i, j, shift) in &self.pairs {
             if self
                 .separations
@@ -1294,7 +1309,13 @@ impl DemWorld {
                 shifted = shifted_copy(&ps[j], shift);
                 &shifted
             };
-            let regions = polygon_overlaps(&a.world_vertices, &b.world_vertices);
+            polygon_overlaps_into(
+                &a.world_vertices,
+                &b.world_vertices,
+                &mut sc.overlap,
+                &mut sc.regions,
+            );
+            let regions = &sc.regions;
             if regions.is_empty() {
                 continue;
             }
@@ -1324,9 +1345,9 @@ impl DemWorld {
             p.contact_force = a.force;
             p.contact_torque = a.torque;
         }
+        sc.pairs_next = std::mem::replace(&mut self.pair_history, new_pairs);
+        sc.walls_next = std::mem::replace(&mut self.wall_history, new_walls);
         self.scratch = sc;
-        self.pair_history = new_pairs;
-        self.wall_history = new_walls;
         self.potential = potential;
         self.stats = stats;
         self.forces_valid = true;

@@ -158,7 +158,7 @@ struct Crossing {
 /// Reusable work space for [`polygon_overlaps_into`] / [`halfplane_overlaps_into`]: keeps the
 /// buffers' capacity between calls so the narrow phase allocates nothing in steady state.
 /// One per thread.
-#[derive(Debug, Default)]
+#[derive(Clone, Debug, Default)]
 pub struct OverlapScratch {
     p: Vec<Vec2>,
     q: Vec<Vec2>,
