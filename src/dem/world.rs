@@ -1248,7 +1248,7 @@ impl DemWorld {
                 }
                 let key = (p.id, WALL_KEY_BASE + side.index());
                 let old = self.remapped(self.wall_history.get(key), p.pos);
-                let states = contact_regions(&cp, p, None, &regions, &old, dt, &mut |c| {
+                let states = contact_regions(&cp, p, None, regions, &old, dt, &mut |c| {
                     acc[i].force += c.force_a;
                     acc[i].torque += c.torque_a;
                     potential += c.potential;
@@ -1325,7 +1325,7 @@ impl DemWorld {
             let mut ta = 0.0;
             let mut fb = Vec2::zeros();
             let mut tb = 0.0;
-            let states = contact_regions(&cp, a, Some(b), &regions, &old, dt, &mut |c| {
+            let states = contact_regions(&cp, a, Some(b), regions, &old, dt, &mut |c| {
                 fa += c.force_a;
                 ta += c.torque_a;
                 fb -= c.force_a;
