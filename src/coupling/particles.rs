@@ -40,6 +40,19 @@ pub enum ParticleError {
     /// The particle exchange between ranks failed.
     #[error(transparent)]
     Exchange(#[from] ExchangeError),
+    /// A particle's stencils reached a row that was swept before the forcing as out of
+    /// every particle's reach: it moved farther in one step than the ghost skin.
+    #[error(
+        "a particle reached lattice row {row}, swept before the forcing as out of reach: it \
+         moved farther in one step than the ghost skin {skin:.3e} m (particles faster than \
+         the lattice allows?)"
+    )]
+    OutOfReach {
+        /// Global row.
+        row: usize,
+        /// Skin of the step, m.
+        skin: f64,
+    },
 }
 
 /// Build the DEM world of a case: domain [0, lx] × [0, ly], walls on the non-periodic sides
@@ -159,6 +172,11 @@ pub struct ParticleCoupling {
     inside_prev: BTreeMap<u64, Vec<f64>>,
     /// IBM partner ranks of this step (see `ibm_partners`).
     partners: Vec<usize>,
+    /// Inside-fluid row sums per destination rank, from `force_field_into` to
+    /// `exchange_loads`.
+    pending_inside: Option<Vec<Vec<f64>>>,
+    /// Which particles sub-cycle this step, from `begin_dem` to `finish_dem`.
+    pending_dem: Option<(crate::dem::Activity, bool)>,
 }
 
 /// Body-frame markers moved inward by `r` (m) after Breugem (2012) (`ibm.retraction`, see
@@ -299,6 +317,8 @@ impl ParticleCoupling {
             win_rho: Vec::new(),
             n_sub: 0,
             inside_prev: BTreeMap::new(),
+            pending_inside: None,
+            pending_dem: None,
             partners: Vec::new(),
         };
         pc.refresh_local_ids();
@@ -335,8 +355,19 @@ impl ParticleCoupling {
 
     /// S3–S8: migrate and refresh the ghosts, then advance the DEM over one LBM step with
     /// the last hydrodynamic loads held fixed (they are the owned particles' external
-    /// force and torque), the ghosts updated after every drift and at the end. Collective.
+    /// force and torque), the ghosts updated after every drift and at the end
+    /// ([`begin_dem`](Self::begin_dem) and [`finish_dem`](Self::finish_dem) in one call).
+    /// Collective.
     pub fn advance_dem(&mut self, comm: &SimpleCommunicator) -> Result<(), ParticleError> {
+        self.begin_dem(comm)?;
+        self.finish_dem(comm, &mut || false)
+    }
+
+    /// The first half of [`advance_dem`](Self::advance_dem): migration, ghosts, and which
+    /// particles sub-cycle. From here to the end of the step the particles held here are
+    /// those that can reach this rank's rows ([`rows_out_of_reach`](Self::rows_out_of_reach)).
+    /// Collective.
+    pub fn begin_dem(&mut self, comm: &SimpleCommunicator) -> Result<(), ParticleError> {
         self.exchange
             .select(comm, &mut self.world, &mut self.inside_prev, self.dt)?;
         // Sub-cycle only the particles that may touch something within this step (the
@@ -351,15 +382,74 @@ impl ParticleCoupling {
             activity.flags.len(),
             self.exchange.skin()
         );
+        self.pending_dem = Some((activity, participate));
+        Ok(())
+    }
+
+    /// The second half of [`advance_dem`](Self::advance_dem): the sub-cycles, then the
+    /// final ghost states, waiting for which `idle()` does other work. Collective.
+    pub fn finish_dem(
+        &mut self,
+        comm: &SimpleCommunicator,
+        idle: &mut dyn FnMut() -> bool,
+    ) -> Result<(), ParticleError> {
+        let (activity, participate) = self
+            .pending_dem
+            .take()
+            .expect("begin_dem() must come first");
         let ex = &mut self.exchange;
         self.n_sub = self
             .world
             .advance_adaptive(self.dt, activity, participate, &mut |w| {
                 ex.update_active_ghosts(comm, w)
             })?;
-        self.exchange.update_ghosts(comm, &mut self.world);
+        self.exchange.update_ghosts(comm, &mut self.world, idle);
         self.refresh_local_ids();
         Ok(())
+    }
+
+    /// Between [`begin_dem`](Self::begin_dem) and the end of the step: the own rows (from
+    /// the slab's first row) that no IBM stencil or inside sum of this step can reach,
+    /// whatever the sub-cycles do. Every particle that can reach these rows is held here,
+    /// no vertex moves farther than the skin in one step (checked at the next selection),
+    /// so these rows stay outside [`cells_needed`](Self::cells_needed) of the moved
+    /// particles: they can be swept before the DEM has finished.
+    pub fn rows_out_of_reach(&self, decomp: &Decomposition, out: &mut Vec<usize>) {
+        let grow = Vec2::new(1.0, 1.0) * (self.exchange.skin() + self.h);
+        let (y0, y1) = (decomp.y0, decomp.y0 + decomp.ny);
+        let mut reach = vec![false; decomp.ny];
+        for p in self.world.store().as_slice() {
+            let b = crate::dem::Aabb {
+                min: p.aabb.min - grow,
+                max: p.aabb.max + grow,
+            };
+            for (lo, hi, _, _) in self.reach_cells(&b) {
+                for y in lo.max(y0)..(hi + 1).min(y1) {
+                    reach[y - y0] = true;
+                }
+            }
+        }
+        out.clear();
+        out.extend((0..decomp.ny).filter(|&y| !reach[y]));
+    }
+
+    /// After the DEM: a row of `swept` (own rows, swept as out of reach, see
+    /// [`rows_out_of_reach`](Self::rows_out_of_reach)) inside `near` (this step's
+    /// [`cells_needed`](Self::cells_needed)) means a particle outran the skin: an error,
+    /// before anything of this step is written.
+    pub fn check_out_of_reach(
+        &self,
+        decomp: &Decomposition,
+        near: &RowSpans,
+        swept: &[usize],
+    ) -> Result<(), ParticleError> {
+        match swept.iter().find(|&&y| !near.row(y).is_empty()) {
+            Some(&y) => Err(ParticleError::OutOfReach {
+                row: decomp.y0 + y,
+                skin: self.exchange.skin(),
+            }),
+            None => Ok(()),
+        }
     }
 
     /// The cells of the own rows (rows from the slab's first row, global columns) whose ρ
@@ -624,14 +714,32 @@ impl ParticleCoupling {
 
     /// S9: immersed-boundary forcing from the pre-forcing ρ and u* of the own rows in the
     /// windows ([`windows_mut`](Self::windows_mut)); the force density of the own rows
-    /// (fx, fy, row-major, lattice units) for the collision goes to `out`, and the owned particles' hydrodynamic loads become their
-    /// external force and torque for the next DEM sub-cycles. `out` holds the buffers of
+    /// (fx, fy, row-major, lattice units) for the collision goes to `out`, then the owned
+    /// particles' hydrodynamic loads become their external force and torque for the next
+    /// DEM sub-cycles ([`force_field_into`](Self::force_field_into) and
+    /// [`exchange_loads`](Self::exchange_loads) in one call). `out` holds the buffers of
     /// the forcing itself, lent to the caller until the next call, which takes them back
     /// (pass them back unchanged: only the cells the forcing spread to are cleared then,
     /// not the whole slab). Only the IBM partner ranks take part (see
     /// [`ibm_partners`](Self::ibm_partners)); while waiting for them, `idle()` does other
     /// work (returning false when there is none left). Collective among the partners.
     pub fn force_into(
+        &mut self,
+        world: &SimpleCommunicator,
+        decomp: &Decomposition,
+        out: &mut (Vec<f64>, Vec<f64>),
+        idle: &mut dyn FnMut() -> bool,
+    ) -> Result<(), ParticleError> {
+        self.force_field_into(world, decomp, out, idle)?;
+        self.exchange_loads(world, idle)
+    }
+
+    /// The first half of [`force_into`](Self::force_into): the force field into `out` and
+    /// the marker forces and inside-fluid sums kept for
+    /// [`exchange_loads`](Self::exchange_loads), which must follow before the next step
+    /// (the rows with force may be swept in between: the loads read neither the
+    /// populations nor `out`). Collective among the IBM partners.
+    pub fn force_field_into(
         &mut self,
         world: &SimpleCommunicator,
         decomp: &Decomposition,
@@ -681,13 +789,24 @@ impl ParticleCoupling {
             })?;
         // The force field is zero outside the cells spread to (within `near`).
         *out = self.mdf.take_force_field();
-        let inside = if self.internal_fluid {
+        self.pending_inside = if self.internal_fluid {
             Some(self.inside_momentum(decomp, (&out.0, &out.1)))
         } else {
             None
         };
-        self.set_loads(world, inside, idle)?;
         Ok(())
+    }
+
+    /// The second half of [`force_into`](Self::force_into): send the marker forces and
+    /// inside-fluid sums of this step to the owners, which set the loads (`idle()` works
+    /// while waiting). Collective.
+    pub fn exchange_loads(
+        &mut self,
+        world: &SimpleCommunicator,
+        idle: &mut dyn FnMut() -> bool,
+    ) -> Result<(), ParticleError> {
+        let inside = self.pending_inside.take();
+        self.set_loads(world, inside, idle)
     }
 
     /// Owner rank of a particle held here (since the last selection).

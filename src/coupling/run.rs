@@ -227,6 +227,20 @@ fn worst_cell(fields: &Fields, nx: usize, y0: usize) -> (f64, usize, usize, bool
 /// Rows swept per call of the idle work while waiting for IBM partners (a few µs each).
 const IDLE_ROWS: usize = 8;
 
+/// The idle work of a coupled step: sweep the next [`IDLE_ROWS`] of the force-free rows
+/// `free` after the first `done`, adding the time to `spent` s; false when none are left.
+fn sweep_some(slab: &mut FluidSlab, free: &[usize], done: &mut usize, spent: &mut f64) -> bool {
+    if *done == free.len() {
+        return false;
+    }
+    let t = Instant::now();
+    let end = (*done + IDLE_ROWS).min(free.len());
+    slab.sweep_rows(&free[*done..end]);
+    *done = end;
+    *spent += t.elapsed().as_secs_f64();
+    true
+}
+
 /// Run a case on the ranks of `world` (every rank calls this).
 pub fn run(
     world: &SimpleCommunicator,
@@ -464,6 +478,7 @@ pub fn run(
     let mut near = crate::lbm::RowSpans::default();
     // Own rows without / with IBM force this step.
     let (mut free, mut forced): (Vec<usize>, Vec<usize>) = (Vec::new(), Vec::new());
+    let (mut early, mut swept): (Vec<usize>, Vec<bool>) = (Vec::new(), Vec::new());
     let mut force_buf: (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
     let rebalance_due = |step: u64| {
         size > 1 && case.balance.every > 0 && (step == start || step % case.balance.every == 0)
@@ -499,45 +514,59 @@ pub fn run(
         let decomp = decomp_cell.borrow().clone();
         stages.checks_output += lap(&mut mark);
         if let Some(pc) = particles.as_mut() {
-            // S3–S8, then S9 on the pre-forcing fluid state u* (body force only).
-            pc.advance_dem(world)?;
-            stages.dem += lap(&mut mark);
+            // S3–S8, then S9 on the pre-forcing fluid state u* (body force only). The rows
+            // without IBM force do not depend on the particles: those out of every
+            // particle's reach are swept while this rank waits for another's sub-cycles,
+            // the other force-free rows while it waits for its IBM partners, the rest after
+            // the forcing (each row once; the same bits as one sweep). The halo comes
+            // first, so any row can be swept.
+            slab.fill_halo(world, &decomp);
+            stages.fields += lap(&mut mark);
+            pc.begin_dem(world)?;
+            pc.rows_out_of_reach(&decomp, &mut early);
+            let (mut early_done, mut early_s) = (0, 0.0);
+            let mut idle = || sweep_some(&mut slab, &early, &mut early_done, &mut early_s);
+            pc.finish_dem(world, &mut idle)?;
+            let dem = lap(&mut mark);
+            stages.dem += dem - early_s;
+            stages.sweep += early_s;
             pc.cells_needed(&decomp, &mut near);
+            pc.check_out_of_reach(&decomp, &near, &early[..early_done])?;
             let (first, win) = pc.windows_mut(&decomp);
             slab.fields_into(world, &decomp, &near, first, win);
             stages.fields += lap(&mut mark);
-            // The rows without IBM force do not depend on the forcing: they are swept
-            // while this rank waits for its IBM partners, the others after the forcing
-            // (each row once; the same bits as one sweep).
+            swept.clear();
+            swept.resize(decomp.ny, false);
+            for &y in &early[..early_done] {
+                swept[y] = true;
+            }
             free.clear();
             forced.clear();
-            for y in 0..decomp.ny {
-                match near.row(y).is_empty() {
-                    true => free.push(y),
-                    false => forced.push(y),
+            for (y, &done_early) in swept.iter().enumerate() {
+                match (near.row(y).is_empty(), done_early) {
+                    (true, false) => free.push(y),
+                    (true, true) => {}
+                    (false, _) => forced.push(y),
                 }
             }
-            let mut done = 0;
-            let mut idle_s = 0.0;
-            let mut idle = || {
-                if done == free.len() {
-                    return false;
-                }
-                let t = Instant::now();
-                let end = (done + IDLE_ROWS).min(free.len());
-                slab.sweep_rows(&free[done..end]);
-                done = end;
-                idle_s += t.elapsed().as_secs_f64();
-                true
-            };
-            pc.force_into(world, &decomp, &mut force_buf, &mut idle)?;
+            let (mut done, mut idle_s) = (0, 0.0);
+            let mut idle = || sweep_some(&mut slab, &free, &mut done, &mut idle_s);
+            pc.force_field_into(world, &decomp, &mut force_buf, &mut idle)?;
+            slab.force_field = Some(std::mem::take(&mut force_buf));
+            slab.force_near = Some(std::mem::take(&mut near));
+            // The rows with force before the loads' exchange, whose wait the remaining
+            // free rows fill: the forcing and the forced rows' sweep are one stretch of
+            // work between two synchronisations, so one rank's larger forcing and
+            // another's larger sweep even out.
+            let t = Instant::now();
+            slab.sweep_rows(&forced);
+            idle_s += t.elapsed().as_secs_f64();
+            let mut idle = || sweep_some(&mut slab, &free, &mut done, &mut idle_s);
+            pc.exchange_loads(world, &mut idle)?;
             let forcing = lap(&mut mark);
             stages.forcing += forcing - idle_s;
             stages.sweep += idle_s;
-            slab.force_field = Some(std::mem::take(&mut force_buf));
-            slab.force_near = Some(std::mem::take(&mut near));
             slab.sweep_rows(&free[done..]);
-            slab.sweep_rows(&forced);
             slab.finish_step();
         } else {
             slab.step(world, &decomp);

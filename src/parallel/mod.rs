@@ -9,7 +9,9 @@ pub mod rows;
 
 pub use decomposition::{balanced_starts, imbalance, split_rows, Decomposition};
 pub use halo::HaloExchange;
-pub use rows::{all_gather_rows, exchange_window_rows, exchange_with, redistribute_rows};
+pub use rows::{
+    all_gather_rows, exchange_between, exchange_window_rows, exchange_with, redistribute_rows,
+};
 
 use mpi::collective::SystemOperation;
 use mpi::topology::{Communicator, SimpleCommunicator};

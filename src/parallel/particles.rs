@@ -123,6 +123,7 @@ const GHOST_WORDS: usize = 7;
 const UPDATE_WORDS: usize = 6;
 const TAG_GHOST: i32 = 701;
 const TAG_ACTIVE: i32 = 702;
+const TAG_FINAL: i32 = 703;
 
 /// Ownership, ghosts and migration of one rank's particles (see the module doc).
 pub struct ParticleExchange {
@@ -537,13 +538,35 @@ impl ParticleExchange {
     /// Send the current (x, θ, V, ω) of the owned particles to the ranks holding ghosts of
     /// them and refresh the ghosts here (point-to-point with the partners of the last
     /// selection): after the sub-cycles, so the IBM sees every particle's final state.
-    pub fn update_ghosts(&mut self, comm: &SimpleCommunicator, world: &mut DemWorld) {
-        let (send, recv) = (
-            std::mem::take(&mut self.send_to),
-            std::mem::take(&mut self.recv_from),
-        );
-        self.exchange_states(comm, world, &send, &recv);
-        (self.send_to, self.recv_from) = (send, recv);
+    /// While a partner's states have not arrived (it is still sub-cycling), `idle()` does
+    /// other work (returning false when it has none left).
+    pub fn update_ghosts(
+        &mut self,
+        comm: &SimpleCommunicator,
+        world: &mut DemWorld,
+        idle: &mut dyn FnMut() -> bool,
+    ) {
+        if self.send_to.is_empty() && self.recv_from.is_empty() {
+            return;
+        }
+        let to: Vec<usize> = self.send_to.iter().map(|(r, _)| *r).collect();
+        let from: Vec<usize> = self.recv_from.iter().map(|(r, _)| *r).collect();
+        let send: Vec<Vec<f64>> = self
+            .send_to
+            .iter()
+            .map(|(_, ids)| {
+                let mut buf = Vec::with_capacity(UPDATE_WORDS * ids.len());
+                for id in ids {
+                    let p = world.particle(*id).expect("owned id");
+                    buf.extend_from_slice(&[p.pos.x, p.pos.y, p.theta, p.vel.x, p.vel.y, p.omega]);
+                }
+                buf
+            })
+            .collect();
+        let got = super::exchange_between(comm, &to, &send, &from, TAG_FINAL, idle);
+        for ((_, ids), buf) in self.recv_from.iter().zip(&got) {
+            apply_states(world, ids, buf);
+        }
     }
 
     /// As [`ParticleExchange::update_ghosts`] for the sub-cycling particles only (after
@@ -599,17 +622,23 @@ impl ParticleExchange {
             }
         });
         for ((_, ids), buf) in recv_from.iter().zip(&self.recv_buf) {
-            for (id, w) in ids.iter().zip(buf.chunks_exact(UPDATE_WORDS)) {
-                let p = world.store_mut().get_mut(*id).expect("ghost id");
-                p.pos.x = w[0];
-                p.pos.y = w[1];
-                p.theta = w[2];
-                p.vel.x = w[3];
-                p.vel.y = w[4];
-                p.omega = w[5];
-                p.update_geometry();
-            }
+            apply_states(world, ids, buf);
         }
+    }
+}
+
+/// Set the ghosts `ids` to the states in `buf` ((x, y, θ, v_x, v_y, ω) per ghost).
+fn apply_states(world: &mut DemWorld, ids: &[u64], buf: &[f64]) {
+    assert_eq!(buf.len(), UPDATE_WORDS * ids.len(), "ghost update size");
+    for (id, w) in ids.iter().zip(buf.chunks_exact(UPDATE_WORDS)) {
+        let p = world.store_mut().get_mut(*id).expect("ghost id");
+        p.pos.x = w[0];
+        p.pos.y = w[1];
+        p.theta = w[2];
+        p.vel.x = w[3];
+        p.vel.y = w[4];
+        p.omega = w[5];
+        p.update_geometry();
     }
 }
 

@@ -120,21 +120,35 @@ pub fn exchange_with(
     tag: i32,
     idle: &mut dyn FnMut() -> bool,
 ) -> Vec<Vec<f64>> {
-    assert_eq!(partners.len(), send.len());
-    let mut got: Vec<Option<Vec<f64>>> = vec![None; partners.len()];
+    exchange_between(comm, partners, send, partners, tag, idle)
+}
+
+/// [`exchange_with`] where the ranks sent to (`to[k]` gets `send[k]`) and the ranks
+/// received from (`from`, one message each, returned in that order) may differ: every
+/// rank of `from` must have this rank in its `to`, and the other way round.
+pub fn exchange_between(
+    comm: &SimpleCommunicator,
+    to: &[usize],
+    send: &[Vec<f64>],
+    from: &[usize],
+    tag: i32,
+    idle: &mut dyn FnMut() -> bool,
+) -> Vec<Vec<f64>> {
+    assert_eq!(to.len(), send.len());
+    let mut got: Vec<Option<Vec<f64>>> = vec![None; from.len()];
     mpi::request::scope(|scope| {
-        let mut reqs = Vec::with_capacity(partners.len());
-        for (&q, v) in partners.iter().zip(send) {
+        let mut reqs = Vec::with_capacity(to.len());
+        for (&q, v) in to.iter().zip(send) {
             reqs.push(
                 comm.process_at_rank(q as i32)
                     .immediate_send_with_tag(scope, &v[..], tag),
             );
         }
-        let mut left = partners.len();
+        let mut left = from.len();
         let mut work = true;
         while left > 0 {
             let mut arrived = false;
-            for (k, &q) in partners.iter().enumerate() {
+            for (k, &q) in from.iter().enumerate() {
                 let p = comm.process_at_rank(q as i32);
                 if got[k].is_none() && p.immediate_probe_with_tag(tag).is_some() {
                     // Messages between two ranks with one tag are not overtaken: this is
@@ -150,7 +164,7 @@ pub fn exchange_with(
             if work {
                 work = idle();
             } else if let Some(k) = got.iter().position(Option::is_none) {
-                let p = comm.process_at_rank(partners[k] as i32);
+                let p = comm.process_at_rank(from[k] as i32);
                 got[k] = Some(p.receive_vec_with_tag::<f64>(tag).0);
                 left -= 1;
             }
