@@ -495,6 +495,9 @@ pub struct DemWorld {
     stats: ContactStats,
     /// During [`DemWorld::advance_adaptive`]: the particles (storage index) that sub-cycle.
     mask: Option<Vec<bool>>,
+    /// During [`DemWorld::advance_adaptive`]: the mobile particles under the mask (storage
+    /// indices in id order), the only ones the kicks, drifts and checks visit.
+    sel: Option<Vec<usize>>,
     /// During [`DemWorld::advance_adaptive`]: the separations at the step's start.
     separations: Option<Separations>,
 }
@@ -601,6 +604,7 @@ impl DemWorld {
             steps: 0,
             stats: ContactStats::default(),
             mask: None,
+            sel: None,
             separations: None,
         })
     }
@@ -893,10 +897,11 @@ impl DemWorld {
             self.compute_forces(0.0);
         }
         // The particles that cannot touch anything: one step.
-        self.mask = Some(active.iter().map(|a| !a).collect());
+        self.sel = Some(self.mobile_where(&active, false));
         self.kick(0.5 * dt_outer);
         self.drift(dt_outer);
         self.kick(0.5 * dt_outer);
+        self.sel = Some(self.mobile_where(&active, true));
         self.mask = Some(active);
         let mut sep: Vec<((u64, u64), f64)> = near.into_iter().zip(gaps).collect();
         sep.sort_by(|x, y| x.0.cmp(&y.0).then(x.1.total_cmp(&y.1)));
@@ -924,6 +929,7 @@ impl DemWorld {
             }
         }
         self.mask = None;
+        self.sel = None;
         self.separations = None;
         result.and_then(|()| self.check_finite()).map(|()| n)
     }
@@ -1136,53 +1142,70 @@ impl DemWorld {
     pub fn kick(&mut self, h: f64) {
         let g = self.settings.gravity;
         let rho_f = self.settings.fluid_density;
-        let mask = self.mask.as_deref();
-        for (i, p) in self.store.as_mut_slice().iter_mut().enumerate() {
-            if !p.is_mobile() || mask.is_some_and(|m| !m[i]) {
-                continue;
-            }
+        let one = |p: &mut Particle| {
             let w = g * (p.mass - rho_f * p.area());
             let f = p.contact_force + p.ext_force + w + p.virtual_force;
             let m = p.contact_torque + p.ext_torque + p.virtual_torque;
             p.vel += f * (h / p.mass);
             p.omega += m * (h / p.inertia);
+        };
+        let ps = self.store.as_mut_slice();
+        match self.sel.as_deref() {
+            Some(idx) => idx.iter().for_each(|&i| one(&mut ps[i])),
+            None => ps.iter_mut().filter(|p| p.is_mobile()).for_each(one),
         }
     }
 
     /// Drift: x += dt V, θ += dt ω for the mobile particles, x wrapped into the domain along
     /// periodic axes ([`Periodic::wrap`]); refresh world vertices and AABBs.
     pub fn drift(&mut self, dt: f64) {
-        let mask = self.mask.as_deref();
         let (d, per) = (self.settings.domain, self.settings.periodic);
-        for (i, p) in self.store.as_mut_slice().iter_mut().enumerate() {
-            if !p.is_mobile() || mask.is_some_and(|m| !m[i]) {
-                continue;
-            }
+        let one = |p: &mut Particle| {
             p.pos += p.vel * dt;
             if per.any() {
                 p.pos = per.wrap(&d, p.pos);
             }
             p.theta += p.omega * dt;
             p.update_geometry();
+        };
+        let ps = self.store.as_mut_slice();
+        match self.sel.as_deref() {
+            Some(idx) => idx.iter().for_each(|&i| one(&mut ps[i])),
+            None => ps.iter_mut().filter(|p| p.is_mobile()).for_each(one),
         }
     }
 
+    /// The mobile particles whose flag in `flags` is `want` (storage indices, id order).
+    fn mobile_where(&mut self, flags: &[bool], want: bool) -> Vec<usize> {
+        let mut idx = self.store.order_by_id().to_vec();
+        let ps = self.store.as_slice();
+        idx.retain(|&i| flags[i] == want && ps[i].is_mobile());
+        idx
+    }
+
+    /// Every particle's state is finite (only the selected ones during the sub-cycles; the
+    /// others are checked after them).
     fn check_finite(&self) -> Result<(), DemError> {
-        for p in self.store.as_slice() {
-            if !(p.pos.x.is_finite()
+        let ps = self.store.as_slice();
+        let bad = |p: &Particle| {
+            !(p.pos.x.is_finite()
                 && p.pos.y.is_finite()
                 && p.theta.is_finite()
                 && p.vel.x.is_finite()
                 && p.vel.y.is_finite()
                 && p.omega.is_finite())
-            {
-                return Err(DemError::NonFinite {
-                    id: p.id,
-                    step: self.steps,
-                });
-            }
+        };
+        let first = match self.sel.as_deref() {
+            Some(idx) => idx.iter().map(|&i| &ps[i]).find(|p| bad(p)),
+            None => ps.iter().find(|p| bad(p)),
+        };
+        match first {
+            Some(p) => Err(DemError::NonFinite {
+                id: p.id,
+                step: self.steps,
+            }),
+            None => Ok(()),
         }
-        Ok(())
     }
 
     /// Contact forces at the current positions (paper, Fig. 3, S4–S6), stored in each
@@ -1221,7 +1244,8 @@ impl DemWorld {
         new_pairs.clear();
         let walls = self.settings.walls;
         let mask = self.mask.as_deref();
-        for &i in order {
+        // During the sub-cycles only the selected (flagged, mobile) particles, in id order.
+        for &i in self.sel.as_deref().unwrap_or(order) {
             let p = &ps[i];
             if !p.is_mobile() || mask.is_some_and(|m| !m[i]) {
                 continue;
@@ -1260,12 +1284,29 @@ impl DemWorld {
         }
 
         // Particle pairs, sorted by (id_a, id_b).
-        sc.boxes.clear();
-        sc.boxes.extend(ps.iter().map(|p| p.aabb));
-        sc.ids.clear();
-        sc.ids.extend(ps.iter().map(|p| p.id));
-        sc.sizing.clear();
-        sc.sizing.extend(ps.iter().map(|p| !p.fixed));
+        // Under a mask (adaptive sub-cycling) only the flagged particles can pair: only they
+        // go into the cell list (the same pairs as filtering afterwards, in the same order;
+        // the sub-steps of a few touching particles no longer bin every particle), and
+        // the broad phase reads only their entries of the boxes, ids and sizing flags.
+        sc.binned.clear();
+        match mask {
+            Some(m) => sc.binned.extend(order.iter().copied().filter(|&i| m[i])),
+            None => sc.binned.extend_from_slice(order),
+        }
+        if mask.is_none() || sc.boxes.len() != n {
+            sc.boxes.clear();
+            sc.boxes.extend(ps.iter().map(|p| p.aabb));
+            sc.ids.clear();
+            sc.ids.extend(ps.iter().map(|p| p.id));
+            sc.sizing.clear();
+            sc.sizing.extend(ps.iter().map(|p| !p.fixed));
+        } else {
+            for &i in &sc.binned {
+                sc.boxes[i] = ps[i].aabb;
+                sc.ids[i] = ps[i].id;
+                sc.sizing[i] = !ps[i].fixed;
+            }
+        }
         let keep = |i: usize, j: usize| {
             let (a, b) = (&ps[i], &ps[j]);
             !(a.fixed && b.fixed)
@@ -1273,14 +1314,6 @@ impl DemWorld {
                 && mask.map_or(true, |m| m[i] && m[j])
         };
         let lengths = self.settings.periodic.lengths(&self.settings.domain);
-        // Under a mask (adaptive sub-cycling) only the flagged particles can pair: only they
-        // go into the cell list (the same pairs as filtering afterwards, in the same order;
-        // the sub-steps of a few touching particles no longer bin every particle).
-        sc.binned.clear();
-        match mask {
-            Some(m) => sc.binned.extend(order.iter().copied().filter(|&i| m[i])),
-            None => sc.binned.extend_from_slice(order),
-        }
         self.broad.pairs_periodic(
             &sc.boxes,
             &sc.ids,
@@ -1341,9 +1374,16 @@ impl DemWorld {
             new_pairs.push(key, states);
         }
 
-        for (p, a) in self.store.as_mut_slice().iter_mut().zip(&sc.acc) {
-            p.contact_force = a.force;
-            p.contact_torque = a.torque;
+        // Under a mask the others keep their cached force: zero, since they touch nothing
+        // (a particle touching something at the end of a step is flagged in the next).
+        let ps = self.store.as_mut_slice();
+        let mut set = |i: usize| {
+            ps[i].contact_force = sc.acc[i].force;
+            ps[i].contact_torque = sc.acc[i].torque;
+        };
+        match mask {
+            Some(_) => sc.binned.iter().for_each(|&i| set(i)),
+            None => (0..n).for_each(set),
         }
         sc.pairs_next = std::mem::replace(&mut self.pair_history, new_pairs);
         sc.walls_next = std::mem::replace(&mut self.wall_history, new_walls);
