@@ -1,6 +1,7 @@
-//! The rows swept while the DEM sub-cycles run (`ParticleCoupling::rows_out_of_reach`):
-//! none of them may carry IBM force after the particles moved, and a particle that moved
-//! farther than the skin into them is an error naming the row, not a silently unforced row.
+//! The cells the DEM of a step can make needed (`ParticleCoupling::cells_maybe_needed`,
+//! known before the sub-cycles: the rows outside it are swept while they run): the cells
+//! needed after the particles moved by less than the skin lie inside it, and a particle
+//! that moved farther is an error naming the row, not a silently unforced cell.
 
 mod common;
 
@@ -19,38 +20,39 @@ fn coupling() -> (ParticleCoupling, Decomposition, Derived) {
     (pc, decomp, derived)
 }
 
+fn move_all(pc: &mut ParticleCoupling, d: Vec2) {
+    for p in pc.world.store_mut().as_mut_slice() {
+        p.pos += d;
+        p.update_geometry();
+    }
+}
+
 #[test]
-fn rows_out_of_reach_stay_force_free_within_the_skin_and_an_overrun_is_an_error() {
+fn cells_needed_after_moves_within_the_skin_stay_inside_and_an_overrun_is_an_error() {
     let (mut pc, decomp, derived) = coupling();
-    let mut early = Vec::new();
-    pc.rows_out_of_reach(&decomp, &mut early);
+    let mut maybe = RowSpans::default();
+    pc.cells_maybe_needed(&decomp, &mut maybe);
     let mut near = RowSpans::default();
     pc.cells_needed(&decomp, &mut near);
-    let needed = (0..decomp.ny).filter(|&y| !near.row(y).is_empty()).count();
+    let free = (0..decomp.ny).filter(|&y| maybe.row(y).is_empty()).count();
     assert!(
-        needed > 0 && !early.is_empty(),
+        near.cells() > 0 && free > 0,
         "the case has particles and free rows"
     );
-    assert!(early.len() + needed <= decomp.ny);
-    pc.check_out_of_reach(&decomp, &near, &early).unwrap();
+    assert!(maybe.cells() > near.cells(), "the widened set is larger");
+    pc.check_within_reach(&decomp, &near, &maybe).unwrap();
 
-    // Every particle moved up by just under the skin (the initial skin is h): still
-    // out of reach.
+    // Every particle moved by just under the skin (the initial skin is h), diagonally:
+    // still inside, in x as in y.
     let skin = derived.h;
-    let move_all = |pc: &mut ParticleCoupling, dy: f64| {
-        for p in pc.world.store_mut().as_mut_slice() {
-            p.pos += Vec2::new(0.0, dy);
-            p.update_geometry();
-        }
-    };
-    move_all(&mut pc, 0.99 * skin);
+    move_all(&mut pc, Vec2::new(0.7, 0.7) * skin);
     pc.cells_needed(&decomp, &mut near);
-    pc.check_out_of_reach(&decomp, &near, &early).unwrap();
+    pc.check_within_reach(&decomp, &near, &maybe).unwrap();
 
-    // Three skins further: the boxes reach rows swept as out of reach.
-    move_all(&mut pc, 3.0 * skin);
+    // Three skins further up: cells outside, an error naming a row.
+    move_all(&mut pc, Vec2::new(0.0, 3.0 * skin));
     pc.cells_needed(&decomp, &mut near);
-    match pc.check_out_of_reach(&decomp, &near, &early) {
+    match pc.check_within_reach(&decomp, &near, &maybe) {
         Err(e @ ParticleError::OutOfReach { .. }) => {
             let msg = e.to_string();
             assert!(msg.contains("lattice row") && msg.contains("skin"), "{msg}");

@@ -121,6 +121,27 @@ impl FluidSlab {
         self.sweep(Some(rows));
     }
 
+    /// [`sweep_rows`](Self::sweep_rows) of `rows` on the thread pool while `work()` runs on
+    /// the calling thread; returns what `work` returns once both are done. `work` must not
+    /// touch this slab (the borrow rules see to it) and may make MPI calls (the pool
+    /// threads make none: MPI is initialised with funnelled threading). The same bits as
+    /// sweeping before or after `work`.
+    pub fn sweep_rows_beside<R>(&mut self, rows: &[usize], work: impl FnOnce() -> R) -> R {
+        debug_assert!(
+            self.halo_fresh,
+            "fill_halo() must precede sweep_rows_beside()"
+        );
+        let forcing = forcing_of(&self.force_field, self.force_near.as_ref(), self.body_force);
+        let (pops, op) = (&mut self.pops, self.op);
+        rayon::in_place_scope(|s| {
+            s.spawn(move |_| match op {
+                Operator::Bgk(op) => lbm::stream_collide_rows(pops, op, forcing, Some(rows)),
+                Operator::Trt(op) => lbm::stream_collide_rows(pops, op, forcing, Some(rows)),
+            });
+            work()
+        })
+    }
+
     /// End a step swept with [`sweep_rows`](Self::sweep_rows): swap the lattices.
     pub fn finish_step(&mut self) {
         self.pops.swap();

@@ -365,7 +365,7 @@ impl ParticleCoupling {
 
     /// The first half of [`advance_dem`](Self::advance_dem): migration, ghosts, and which
     /// particles sub-cycle. From here to the end of the step the particles held here are
-    /// those that can reach this rank's rows ([`rows_out_of_reach`](Self::rows_out_of_reach)).
+    /// those that can reach this rank's rows ([`cells_maybe_needed`](Self::cells_maybe_needed)).
     /// Collective.
     pub fn begin_dem(&mut self, comm: &SimpleCommunicator) -> Result<(), ParticleError> {
         self.exchange
@@ -408,43 +408,28 @@ impl ParticleCoupling {
         Ok(())
     }
 
-    /// Between [`begin_dem`](Self::begin_dem) and the end of the step: the own rows (from
-    /// the slab's first row) that no IBM stencil or inside sum of this step can reach,
-    /// whatever the sub-cycles do. Every particle that can reach these rows is held here,
-    /// no vertex moves farther than the skin in one step (checked at the next selection),
-    /// so these rows stay outside [`cells_needed`](Self::cells_needed) of the moved
-    /// particles: they can be swept before the DEM has finished.
-    pub fn rows_out_of_reach(&self, decomp: &Decomposition, out: &mut Vec<usize>) {
-        let grow = Vec2::new(1.0, 1.0) * (self.exchange.skin() + self.h);
-        let (y0, y1) = (decomp.y0, decomp.y0 + decomp.ny);
-        let mut reach = vec![false; decomp.ny];
-        for p in self.world.store().as_slice() {
-            let b = crate::dem::Aabb {
-                min: p.aabb.min - grow,
-                max: p.aabb.max + grow,
-            };
-            for (lo, hi, _, _) in self.reach_cells(&b) {
-                for y in lo.max(y0)..(hi + 1).min(y1) {
-                    reach[y - y0] = true;
-                }
-            }
-        }
-        out.clear();
-        out.extend((0..decomp.ny).filter(|&y| !reach[y]));
+    /// Between [`begin_dem`](Self::begin_dem) and the end of the step: the cells of
+    /// [`cells_needed`](Self::cells_needed) whatever the sub-cycles do — every held
+    /// particle's box widened by skin + h before the stencil reach. Every particle that can
+    /// reach this rank's rows is held here and no vertex moves farther than the skin in one
+    /// step (checked at the next selection), so the moved particles' cells lie inside
+    /// these ([`check_within_reach`](Self::check_within_reach)): the rows outside can be
+    /// swept, and ρ and u* of these cells computed, before the DEM has finished.
+    pub fn cells_maybe_needed(&self, decomp: &Decomposition, out: &mut RowSpans) {
+        self.cells_within(decomp, self.exchange.skin() + self.h, out);
     }
 
-    /// After the DEM: a row of `swept` (own rows, swept as out of reach, see
-    /// [`rows_out_of_reach`](Self::rows_out_of_reach)) inside `near` (this step's
-    /// [`cells_needed`](Self::cells_needed)) means a particle outran the skin: an error,
-    /// before anything of this step is written.
-    pub fn check_out_of_reach(
+    /// After the DEM: a cell of `near` (this step's [`cells_needed`](Self::cells_needed))
+    /// outside `maybe` (this step's [`cells_maybe_needed`](Self::cells_maybe_needed)) means
+    /// a particle outran the skin: an error, before anything of this step is written.
+    pub fn check_within_reach(
         &self,
         decomp: &Decomposition,
         near: &RowSpans,
-        swept: &[usize],
+        maybe: &RowSpans,
     ) -> Result<(), ParticleError> {
-        match swept.iter().find(|&&y| !near.row(y).is_empty()) {
-            Some(&y) => Err(ParticleError::OutOfReach {
+        match near.first_row_outside(maybe) {
+            Some(y) => Err(ParticleError::OutOfReach {
                 row: decomp.y0 + y,
                 skin: self.exchange.skin(),
             }),
@@ -458,11 +443,21 @@ impl ParticleCoupling {
     /// another rank that reads one of these cells belongs to a particle held here too (see
     /// [`crate::parallel::particles`]), so the window halos are covered.
     pub fn cells_needed(&self, decomp: &Decomposition, out: &mut RowSpans) {
+        self.cells_within(decomp, 0.0, out);
+    }
+
+    /// [`cells_needed`](Self::cells_needed) with every box widened by `grow` m first.
+    fn cells_within(&self, decomp: &Decomposition, grow: f64, out: &mut RowSpans) {
         out.begin();
         let (y0, y1) = (decomp.y0, decomp.y0 + decomp.ny);
+        let g = Vec2::new(grow, grow);
         for p in self.world.store().as_slice() {
+            let b = crate::dem::Aabb {
+                min: p.aabb.min - g,
+                max: p.aabb.max + g,
+            };
             // Across a periodic side the box's image covers the cells on the other side.
-            for (lo, hi, x0, x1) in self.reach_cells(&p.aabb) {
+            for (lo, hi, x0, x1) in self.reach_cells(&b) {
                 let (a, b) = (lo.max(y0), (hi + 1).min(y1));
                 if a < b {
                     out.add_box(a - y0, b - y0, x0, x1);

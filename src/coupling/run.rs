@@ -11,7 +11,7 @@ use mpi::traits::*;
 use super::FluidSlab;
 use crate::config::{Case, Derived, Initial, Progress};
 use crate::io::{self, FieldOutput, FieldSnapshot, ParticlePolygons, RunSummary, StageSeconds};
-use crate::lbm::{macroscopic, Fields};
+use crate::lbm::{macroscopic, Fields, RowSpans};
 use crate::parallel::{self, Decomposition};
 
 /// Why a run stopped early.
@@ -479,6 +479,7 @@ pub fn run(
     // Own rows without / with IBM force this step.
     let (mut free, mut forced): (Vec<usize>, Vec<usize>) = (Vec::new(), Vec::new());
     let (mut early, mut swept): (Vec<usize>, Vec<bool>) = (Vec::new(), Vec::new());
+    let mut maybe = RowSpans::default();
     let mut force_buf: (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
     let rebalance_due = |step: u64| {
         size > 1 && case.balance.every > 0 && (step == start || step % case.balance.every == 0)
@@ -516,14 +517,17 @@ pub fn run(
         if let Some(pc) = particles.as_mut() {
             // S3–S8, then S9 on the pre-forcing fluid state u* (body force only). The rows
             // without IBM force do not depend on the particles: those out of every
-            // particle's reach are swept while this rank waits for another's sub-cycles,
-            // the other force-free rows while it waits for its IBM partners, the rest after
-            // the forcing (each row once; the same bits as one sweep). The halo comes
-            // first, so any row can be swept.
+            // particle's reach (whatever the sub-cycles do) are swept while this rank
+            // waits for another's sub-cycles, the other force-free rows during the forcing
+            // (on the worker threads beside it, or on one thread while this rank waits for
+            // its IBM partners), the rest after it (each row once; the same bits as one
+            // sweep). The halo comes first, so any row can be swept.
             slab.fill_halo(world, &decomp);
             stages.fields += lap(&mut mark);
             pc.begin_dem(world)?;
-            pc.rows_out_of_reach(&decomp, &mut early);
+            pc.cells_maybe_needed(&decomp, &mut maybe);
+            early.clear();
+            early.extend((0..decomp.ny).filter(|&y| maybe.row(y).is_empty()));
             let (mut early_done, mut early_s) = (0, 0.0);
             let mut idle = || sweep_some(&mut slab, &early, &mut early_done, &mut early_s);
             pc.finish_dem(world, &mut idle)?;
@@ -531,7 +535,7 @@ pub fn run(
             stages.dem += dem - early_s;
             stages.sweep += early_s;
             pc.cells_needed(&decomp, &mut near);
-            pc.check_out_of_reach(&decomp, &near, &early[..early_done])?;
+            pc.check_within_reach(&decomp, &near, &maybe)?;
             let (first, win) = pc.windows_mut(&decomp);
             slab.fields_into(world, &decomp, &near, first, win);
             stages.fields += lap(&mut mark);
@@ -550,8 +554,16 @@ pub fn run(
                 }
             }
             let (mut done, mut idle_s) = (0, 0.0);
-            let mut idle = || sweep_some(&mut slab, &free, &mut done, &mut idle_s);
-            pc.force_field_into(world, &decomp, &mut force_buf, &mut idle)?;
+            if rayon::current_num_threads() > 1 {
+                // The forcing's time then includes the workers' sweep.
+                slab.sweep_rows_beside(&free, || {
+                    pc.force_field_into(world, &decomp, &mut force_buf, &mut || false)
+                })?;
+                done = free.len();
+            } else {
+                let mut idle = || sweep_some(&mut slab, &free, &mut done, &mut idle_s);
+                pc.force_field_into(world, &decomp, &mut force_buf, &mut idle)?;
+            }
             slab.force_field = Some(std::mem::take(&mut force_buf));
             slab.force_near = Some(std::mem::take(&mut near));
             // The rows with force before the loads' exchange, whose wait the remaining

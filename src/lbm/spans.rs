@@ -66,6 +66,15 @@ impl RowSpans {
         self.spans.iter().map(|(a, b)| b - a).sum()
     }
 
+    /// The first row with a cell of `self` outside `outer` (same rows), if any.
+    pub fn first_row_outside(&self, outer: &RowSpans) -> Option<usize> {
+        (0..self.ny()).find(|&y| {
+            self.row(y).iter().any(|&(a, b)| {
+                y >= outer.ny() || !outer.row(y).iter().any(|&(c, d)| c <= a && b <= d)
+            })
+        })
+    }
+
     /// Every span as (row, x0, x1), row by row.
     pub fn iter(&self) -> impl Iterator<Item = (usize, usize, usize)> + '_ {
         (0..self.ny()).flat_map(move |y| self.row(y).iter().map(move |&(a, b)| (y, a, b)))
@@ -75,6 +84,35 @@ impl RowSpans {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn first_row_outside_finds_cells_beyond_the_outer_spans() {
+        let mut outer = RowSpans::default();
+        outer.begin();
+        outer.add_box(1, 4, 2, 8);
+        outer.add_box(2, 3, 10, 12);
+        outer.finish(5);
+        let mut inner = RowSpans::default();
+        inner.begin();
+        inner.add_box(1, 4, 3, 8);
+        inner.add_box(2, 3, 10, 11);
+        inner.finish(5);
+        assert_eq!(inner.first_row_outside(&outer), None);
+        // One cell past the outer span on row 3; a span bridging two outer spans on row 2.
+        inner.begin();
+        inner.add_box(3, 4, 7, 9);
+        inner.finish(5);
+        assert_eq!(inner.first_row_outside(&outer), Some(3));
+        inner.begin();
+        inner.add_box(2, 3, 7, 11);
+        inner.finish(5);
+        assert_eq!(inner.first_row_outside(&outer), Some(2));
+        // A row outer does not cover at all.
+        inner.begin();
+        inner.add_box(0, 1, 3, 4);
+        inner.finish(5);
+        assert_eq!(inner.first_row_outside(&outer), Some(0));
+    }
 
     #[test]
     fn boxes_merge_per_row_in_any_order() {
