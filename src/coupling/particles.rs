@@ -230,7 +230,7 @@ fn same_as_last(
 impl ParticleCoupling {
     /// Set up the coupling of a case's particles to its lattice; `world` holds every
     /// particle (as [`build_world`] makes it). Keeps the particles rank `rank` of `size`
-    /// owns; the ghosts come with the first [`ParticleCoupling::advance_dem`].
+    /// owns; the ghosts come with the first [`ParticleCoupling::begin_dem`].
     pub fn new(
         case: &Case,
         derived: &Derived,
@@ -353,20 +353,12 @@ impl ParticleCoupling {
         self.exchange.ghost_count()
     }
 
-    /// S3–S8: migrate and refresh the ghosts, then advance the DEM over one LBM step with
-    /// the last hydrodynamic loads held fixed (they are the owned particles' external
-    /// force and torque), the ghosts updated after every drift and at the end
-    /// ([`begin_dem`](Self::begin_dem) and [`finish_dem`](Self::finish_dem) in one call).
-    /// Collective.
-    pub fn advance_dem(&mut self, comm: &SimpleCommunicator) -> Result<(), ParticleError> {
-        self.begin_dem(comm)?;
-        self.finish_dem(comm, &mut || false)
-    }
-
-    /// The first half of [`advance_dem`](Self::advance_dem): migration, ghosts, and which
-    /// particles sub-cycle. From here to the end of the step the particles held here are
-    /// those that can reach this rank's rows ([`cells_maybe_needed`](Self::cells_maybe_needed)).
-    /// Collective.
+    /// S3–S8, first half: migrate and refresh the ghosts, and find which particles
+    /// sub-cycle; [`finish_dem`](Self::finish_dem) then advances the DEM over one LBM step
+    /// with the last hydrodynamic loads held fixed (the owned particles' external force
+    /// and torque). From here to the end of the step the particles held here are those
+    /// that can reach this rank's rows
+    /// ([`cells_maybe_needed`](Self::cells_maybe_needed)). Collective.
     pub fn begin_dem(&mut self, comm: &SimpleCommunicator) -> Result<(), ParticleError> {
         self.exchange
             .select(comm, &mut self.world, &mut self.inside_prev, self.dt)?;
@@ -386,8 +378,9 @@ impl ParticleCoupling {
         Ok(())
     }
 
-    /// The second half of [`advance_dem`](Self::advance_dem): the sub-cycles, then the
-    /// final ghost states, waiting for which `idle()` does other work. Collective.
+    /// S3–S8, second half (after [`begin_dem`](Self::begin_dem)): the sub-cycles, the
+    /// ghosts updated after every drift, then the final ghost states, waiting for which
+    /// `idle()` does other work. Collective.
     pub fn finish_dem(
         &mut self,
         comm: &SimpleCommunicator,
@@ -597,7 +590,7 @@ impl ParticleCoupling {
 
     /// Follow a new row split of the lattice (same ranks): the particles whose centroid
     /// now lies in another rank's slab move there at the next
-    /// [`advance_dem`](Self::advance_dem). Call between LBM steps, on every rank.
+    /// [`begin_dem`](Self::begin_dem). Call between LBM steps, on every rank.
     pub fn set_decomposition(&mut self, decomp: &Decomposition) {
         self.exchange.set_slabs(SlabBounds::of(decomp, self.h));
     }
@@ -691,7 +684,8 @@ impl ParticleCoupling {
     /// side, row-major) sized for `decomp`, with the number of rows before the own rows: the
     /// caller writes the pre-forcing ρ and u* of the cells of
     /// [`cells_needed`](Self::cells_needed) into the own rows (e.g.
-    /// [`super::fluid::FluidSlab::fields_into`]) before [`force_into`](Self::force_into);
+    /// [`super::fluid::FluidSlab::fields_into`]) before
+    /// [`force_field_into`](Self::force_field_into);
     /// the other cells are never read.
     pub fn windows_mut(
         &mut self,
@@ -707,33 +701,18 @@ impl ParticleCoupling {
         )
     }
 
-    /// S9: immersed-boundary forcing from the pre-forcing ρ and u* of the own rows in the
-    /// windows ([`windows_mut`](Self::windows_mut)); the force density of the own rows
-    /// (fx, fy, row-major, lattice units) for the collision goes to `out`, then the owned
-    /// particles' hydrodynamic loads become their external force and torque for the next
-    /// DEM sub-cycles ([`force_field_into`](Self::force_field_into) and
-    /// [`exchange_loads`](Self::exchange_loads) in one call). `out` holds the buffers of
-    /// the forcing itself, lent to the caller until the next call, which takes them back
-    /// (pass them back unchanged: only the cells the forcing spread to are cleared then,
-    /// not the whole slab). Only the IBM partner ranks take part (see
-    /// [`ibm_partners`](Self::ibm_partners)); while waiting for them, `idle()` does other
-    /// work (returning false when there is none left). Collective among the partners.
-    pub fn force_into(
-        &mut self,
-        world: &SimpleCommunicator,
-        decomp: &Decomposition,
-        out: &mut (Vec<f64>, Vec<f64>),
-        idle: &mut dyn FnMut() -> bool,
-    ) -> Result<(), ParticleError> {
-        self.force_field_into(world, decomp, out, idle)?;
-        self.exchange_loads(world, idle)
-    }
-
-    /// The first half of [`force_into`](Self::force_into): the force field into `out` and
-    /// the marker forces and inside-fluid sums kept for
+    /// S9, first half: immersed-boundary forcing from the pre-forcing ρ and u* of the own
+    /// rows in the windows ([`windows_mut`](Self::windows_mut)). The force density of the
+    /// own rows (fx, fy, row-major, lattice units) for the collision goes to `out`; the
+    /// marker forces and inside-fluid sums are kept for
     /// [`exchange_loads`](Self::exchange_loads), which must follow before the next step
     /// (the rows with force may be swept in between: the loads read neither the
-    /// populations nor `out`). Collective among the IBM partners.
+    /// populations nor `out`). `out` holds the buffers of the forcing itself, lent to the
+    /// caller until the next call, which takes them back (pass them back unchanged: only
+    /// the cells the forcing spread to are cleared then, not the whole slab). Only the IBM
+    /// partner ranks take part (see `ibm_partners`); while waiting
+    /// for them, `idle()` does other work (returning false when there is none left).
+    /// Collective among the partners.
     pub fn force_field_into(
         &mut self,
         world: &SimpleCommunicator,
@@ -792,9 +771,10 @@ impl ParticleCoupling {
         Ok(())
     }
 
-    /// The second half of [`force_into`](Self::force_into): send the marker forces and
-    /// inside-fluid sums of this step to the owners, which set the loads (`idle()` works
-    /// while waiting). Collective.
+    /// S9, second half: send the marker forces and inside-fluid sums of this step to the
+    /// owners, whose particles' hydrodynamic loads become their external force and torque
+    /// for the next DEM sub-cycles (`idle()` works while waiting). Collective among the
+    /// IBM partners.
     pub fn exchange_loads(
         &mut self,
         world: &SimpleCommunicator,
