@@ -896,6 +896,13 @@ impl DemWorld {
         if !self.forces_valid {
             self.compute_forces(0.0);
         }
+        // Where every particle was when the separations were measured.
+        let start: Vec<(Vec2, f64)> = self
+            .store
+            .as_slice()
+            .iter()
+            .map(|p| (p.pos, p.theta))
+            .collect();
         // The particles that cannot touch anything: one step.
         self.sel = Some(self.mobile_where(&active, false));
         self.kick(0.5 * dt_outer);
@@ -909,12 +916,7 @@ impl DemWorld {
         self.separations = Some(Separations {
             gaps: sep,
             far,
-            start: self
-                .store
-                .as_slice()
-                .iter()
-                .map(|p| (p.pos, p.theta))
-                .collect(),
+            start,
         });
         let mut result = Ok(());
         for _ in 0..n {
