@@ -122,6 +122,31 @@ fn eighteen_polygons_shortened_is_bit_identical_on_1_2_3_ranks() {
 }
 
 #[test]
+fn eighteen_polygons_with_worker_threads_sweeping_beside_the_forcing_are_bit_identical() {
+    // With more than one thread per rank the force-free rows are swept on the worker
+    // threads while the main thread does the forcing (`FluidSlab::sweep_rows_beside`):
+    // 1 rank × 2 threads and 2 ranks × 2 threads against 1 rank × 1 thread.
+    let sets = [
+        "time.end=0.004",
+        "output.interval=0.004",
+        "output.particle_interval=0.001",
+        "checkpoint.interval=0",
+        "checkpoint.at_end=false",
+    ];
+    let case = case("sedimentation_18_polygons.toml");
+    let one = run("p18t", &case, &sets, 1);
+    for (ranks, threads) in [(1, 2), (2, 2)] {
+        let (other, s) = run_particle_case_threads("p18t", &case, &sets, ranks, threads);
+        assert_eq!(
+            s.threads, threads as u64,
+            "the run used {} threads",
+            s.threads
+        );
+        assert_same(&format!("{threads} threads"), &one, &other, ranks);
+    }
+}
+
+#[test]
 fn rows_re_split_every_few_steps_as_particles_fall_stay_bit_identical() {
     // The two-particle case on 3 ranks with a re-split every 10 steps: the split follows
     // the falling, colliding particles (several re-splits, populations and particles

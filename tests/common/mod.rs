@@ -182,7 +182,18 @@ pub fn run_particle_case(
     sets: &[&str],
     ranks: usize,
 ) -> ((String, Snapshot), polylbm::io::RunSummary) {
-    let out = scratch(&format!("{tag}-{ranks}r")).join("out");
+    run_particle_case_threads(tag, case, sets, ranks, 1)
+}
+
+/// [`run_particle_case`] with `threads` rayon threads per rank.
+pub fn run_particle_case_threads(
+    tag: &str,
+    case: &Path,
+    sets: &[&str],
+    ranks: usize,
+    threads: usize,
+) -> ((String, Snapshot), polylbm::io::RunSummary) {
+    let out = scratch(&format!("{tag}-{ranks}r{threads}t")).join("out");
     let mut args: Vec<String> = vec![
         "run".into(),
         case.to_str().unwrap().into(),
@@ -194,7 +205,7 @@ pub fn run_particle_case(
         args.push((*s).into());
     }
     let refs: Vec<&str> = args.iter().map(String::as_str).collect();
-    let o = mpirun(ranks, 1, &refs);
+    let o = mpirun(ranks, threads, &refs);
     assert_ok(&o);
     let csv = std::fs::read_to_string(out.join("particles.csv")).unwrap();
     ((csv, read_fields(&out, last_step(&out))), summary(&out))
