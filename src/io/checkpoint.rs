@@ -98,7 +98,7 @@ pub struct CheckpointWriter {
 
 impl CheckpointWriter {
     /// Start `dir/checkpoint_<step>.h5` with the metadata and this rank's rows
-    /// [y0, y0 + ny_local) of populations (`ny_local·9·nx` values, ordered [y][q][x]).
+    /// [y0, y0 + ny_local) of populations (`ny_local·9·nx` values, ordered `[y][q][x]`).
     pub fn create(
         comm: &impl Communicator,
         dir: &Path,

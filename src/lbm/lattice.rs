@@ -22,7 +22,7 @@ pub const W: [f64; Q] = [
     1.0 / 36.0,
     1.0 / 36.0,
 ];
-/// Opposite direction: c_OPP[i] = −c_i.
+/// Opposite direction: `c_OPP[i] = −c_i`.
 pub const OPP: [usize; Q] = [0, 3, 4, 1, 2, 7, 8, 5, 6];
 /// Squared lattice speed of sound c_s² (lattice units).
 pub const CS2: f64 = 1.0 / 3.0;

@@ -118,7 +118,7 @@ impl Populations {
     }
 
     /// Copy the interior (no halo) of the current lattice into `out`, ordered
-    /// [y][q][x] — the checkpoint layout: rows first (so slabs are contiguous blocks),
+    /// `[y][q][x]` — the checkpoint layout: rows first (so slabs are contiguous blocks),
     /// independent of padding.
     pub fn export_interior(&self, out: &mut Vec<f64>) {
         out.clear();
