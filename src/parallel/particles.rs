@@ -27,7 +27,8 @@
 //! Per LBM step: one max-reduction (2P + 2 f64), one all-to-all count exchange and one
 //! variable all-to-all (ghost records of 7 words and migrants as JSON, packed together),
 //! one small handshake per partner; per sub-step: 6 f64 per sub-cycling ghost to each
-//! holder that owns one of its possible contact partners. The communication model in ARCHITECTURE.md counts it.
+//! holder that owns one of its possible contact partners. The communication model in
+//! ARCHITECTURE.md counts it.
 
 use std::collections::{BTreeMap, HashMap};
 
@@ -556,10 +557,7 @@ impl ParticleExchange {
             .iter()
             .map(|(_, ids)| {
                 let mut buf = Vec::with_capacity(UPDATE_WORDS * ids.len());
-                for id in ids {
-                    let p = world.particle(*id).expect("owned id");
-                    buf.extend_from_slice(&[p.pos.x, p.pos.y, p.theta, p.vel.x, p.vel.y, p.omega]);
-                }
+                pack_states(world, ids, &mut buf);
                 buf
             })
             .collect();
@@ -593,10 +591,7 @@ impl ParticleExchange {
         self.send_buf.resize(send_to.len(), Vec::new());
         for ((_, ids), buf) in send_to.iter().zip(self.send_buf.iter_mut()) {
             buf.clear();
-            for id in ids {
-                let p = world.particle(*id).expect("owned id");
-                buf.extend_from_slice(&[p.pos.x, p.pos.y, p.theta, p.vel.x, p.vel.y, p.omega]);
-            }
+            pack_states(world, ids, buf);
         }
         self.recv_buf.resize(recv_from.len(), Vec::new());
         for ((_, ids), buf) in recv_from.iter().zip(self.recv_buf.iter_mut()) {
@@ -624,6 +619,14 @@ impl ParticleExchange {
         for ((_, ids), buf) in recv_from.iter().zip(&self.recv_buf) {
             apply_states(world, ids, buf);
         }
+    }
+}
+
+/// Append the states (x, y, θ, v_x, v_y, ω) of the owned particles `ids` to `buf`.
+fn pack_states(world: &DemWorld, ids: &[u64], buf: &mut Vec<f64>) {
+    for id in ids {
+        let p = world.particle(*id).expect("owned id");
+        buf.extend_from_slice(&[p.pos.x, p.pos.y, p.theta, p.vel.x, p.vel.y, p.omega]);
     }
 }
 
