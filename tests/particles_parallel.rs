@@ -74,17 +74,20 @@ fn dkt_octagons_shortened_is_bit_identical_on_1_2_3_ranks() {
     }
 }
 
+/// The 18-polygon case shortened to 80 steps, with a particle row every 20.
+const SHORT_18: [&str; 5] = [
+    "time.end=0.004",
+    "output.interval=0.004",
+    "output.particle_interval=0.001",
+    "checkpoint.interval=0",
+    "checkpoint.at_end=false",
+];
+
 #[test]
 fn eighteen_polygons_shortened_is_bit_identical_on_1_2_3_ranks() {
     // 3 ranks cut the box at y = 2.67 and 5.33 cm: polygons start at y = 4.6-7.2 cm, so
     // several span the cut at 5.33 cm and are ghosts on two ranks.
-    let sets = [
-        "time.end=0.004",
-        "output.interval=0.004",
-        "output.particle_interval=0.001",
-        "checkpoint.interval=0",
-        "checkpoint.at_end=false",
-    ];
+    let sets = SHORT_18;
     let case = case("sedimentation_18_polygons.toml");
     let one = run("p18", &case, &sets, 1);
     let r = rows(&one.0);
@@ -126,13 +129,7 @@ fn eighteen_polygons_with_worker_threads_sweeping_beside_the_forcing_are_bit_ide
     // With more than one thread per rank the force-free rows are swept on the worker
     // threads while the main thread does the forcing (`FluidSlab::sweep_rows_beside`):
     // 1 rank × 2 threads and 2 ranks × 2 threads against 1 rank × 1 thread.
-    let sets = [
-        "time.end=0.004",
-        "output.interval=0.004",
-        "output.particle_interval=0.001",
-        "checkpoint.interval=0",
-        "checkpoint.at_end=false",
-    ];
+    let sets = SHORT_18;
     let case = case("sedimentation_18_polygons.toml");
     let one = run("p18t", &case, &sets, 1);
     for (ranks, threads) in [(1, 2), (2, 2)] {
