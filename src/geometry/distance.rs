@@ -178,20 +178,6 @@ pub fn column_areas(poly: &[Vec2], y_ref: f64, x0: f64, out: &mut [f64]) {
 mod tests {
     use super::*;
 
-    /// Area of the part of `poly` with x0 ≤ x ≤ x1 by clipping (`a`, `b` are scratch):
-    /// the reference for [`column_areas`].
-    fn clipped_area_in_x(
-        poly: &[Vec2],
-        x0: f64,
-        x1: f64,
-        a: &mut Vec<Vec2>,
-        b: &mut Vec<Vec2>,
-    ) -> f64 {
-        clip_half_plane(poly, 0, x0, false, a);
-        clip_half_plane(a, 0, x1, true, b);
-        shoelace_area(b)
-    }
-
     #[test]
     fn column_areas_match_clipping_per_cell_for_a_concave_polygon() {
         // A concave star, in lattice units, straddling several rows and columns.
@@ -212,7 +198,8 @@ mod tests {
             column_areas(&strip, y, 4.0, &mut cols);
             for (k, got) in cols.iter().enumerate() {
                 let x = 4.0 + k as f64;
-                let want = clipped_area_in_x(&strip, x, x + 1.0, &mut a, &mut b);
+                // The reference: the star clipped to the cell.
+                let want = clipped_area_in_box(&star, x, y, x + 1.0, y + 1.0, &mut a, &mut b);
                 assert!(
                     (got - want).abs() < 1e-13,
                     "row {j} col {x}: {got} vs {want}"
