@@ -19,6 +19,17 @@ pub enum Operator {
     Trt(Trt),
 }
 
+impl Operator {
+    /// The stream–collide sweep of `rows` of `pops` (all with `None`) with this operator
+    /// ([`lbm::stream_collide_rows`]).
+    fn sweep(self, pops: &mut Populations, forcing: Forcing<'_>, rows: Option<&[usize]>) {
+        match self {
+            Operator::Bgk(op) => lbm::stream_collide_rows(pops, op, forcing, rows),
+            Operator::Trt(op) => lbm::stream_collide_rows(pops, op, forcing, rows),
+        }
+    }
+}
+
 /// The fluid state of this rank's slab and how to advance it.
 pub struct FluidSlab {
     /// Populations with halo.
@@ -106,10 +117,7 @@ impl FluidSlab {
     /// The stream–collide sweep of `rows` (all with `None`) with the forcing as set now.
     fn sweep(&mut self, rows: Option<&[usize]>) {
         let forcing = forcing_of(&self.force_field, self.force_near.as_ref(), self.body_force);
-        match self.op {
-            Operator::Bgk(op) => lbm::stream_collide_rows(&mut self.pops, op, forcing, rows),
-            Operator::Trt(op) => lbm::stream_collide_rows(&mut self.pops, op, forcing, rows),
-        }
+        self.op.sweep(&mut self.pops, forcing, rows);
     }
 
     /// Sweep the own rows `rows` of this step (after [`fill_halo`](Self::fill_halo); the
@@ -134,10 +142,7 @@ impl FluidSlab {
         let forcing = forcing_of(&self.force_field, self.force_near.as_ref(), self.body_force);
         let (pops, op) = (&mut self.pops, self.op);
         rayon::in_place_scope(|s| {
-            s.spawn(move |_| match op {
-                Operator::Bgk(op) => lbm::stream_collide_rows(pops, op, forcing, Some(rows)),
-                Operator::Trt(op) => lbm::stream_collide_rows(pops, op, forcing, Some(rows)),
-            });
+            s.spawn(move |_| op.sweep(pops, forcing, Some(rows)));
             work()
         })
     }
