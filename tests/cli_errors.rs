@@ -6,7 +6,11 @@ use common::*;
 
 /// Run `polylbm check|run` on case text with overrides; return (exit ok?, stderr).
 fn try_case(sub: &str, text: &str, sets: &[&str]) -> (bool, String) {
-    let dir = scratch(&format!("bad-{}", sets.len() + text.len()));
+    // One directory per call: the tests run in parallel, and a name made from the input
+    // sizes alone was shared by two of them (one removed the other's case file).
+    static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let k = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let dir = scratch(&format!("bad-{k}"));
     let path = dir.join("case.toml");
     std::fs::write(&path, text).unwrap();
     let mut args = vec![sub, path.to_str().unwrap()];
