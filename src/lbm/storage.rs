@@ -33,12 +33,14 @@ impl Populations {
         let n = stride * (ny + 2);
         // Round the plane to 4 KiB (512 f64) then add 192 B: plane k starts at k·192 B mod 4 KiB.
         let plane = n.div_ceil(512) * 512 + 24;
+        let data = vec![0.0; 2 * Q * plane];
+        advise_huge_pages(&data);
         Self {
             nx,
             ny,
             stride,
             plane,
-            data: vec![0.0; 2 * Q * plane],
+            data,
             cur: 0,
         }
     }
@@ -140,6 +142,30 @@ impl Populations {
             for q in 0..Q {
                 let src = &data[(y as usize * Q + q) * nx..][..nx];
                 self.plane_mut(q)[c..c + nx].copy_from_slice(src);
+            }
+        }
+    }
+}
+
+/// Ask the kernel to back `data` with transparent huge pages (2 MiB on x86-64) where it
+/// can (Linux with THP in `madvise` mode, as Debian ships it; elsewhere a no-op). The
+/// 18 population planes span tens of MiB: with 4 KiB pages the short row pieces the
+/// immersed boundary reads near each particle miss the TLB on nearly every plane.
+/// Called before the first write, so the pages are faulted in huge. A hint only: the
+/// values are the same either way.
+pub(crate) fn advise_huge_pages(data: &[f64]) {
+    #[cfg(target_os = "linux")]
+    {
+        const HUGE: usize = 2 << 20;
+        let (start, len) = (data.as_ptr() as usize, std::mem::size_of_val(data));
+        // The 2 MiB-aligned part of the buffer (madvise wants a page-aligned start).
+        let a = start.div_ceil(HUGE) * HUGE;
+        let b = (start + len) / HUGE * HUGE;
+        if b > a {
+            // SAFETY: [a, b) lies inside `data`'s allocation; MADV_HUGEPAGE changes how
+            // the pages are backed, never their contents.
+            unsafe {
+                libc::madvise(a as *mut libc::c_void, b - a, libc::MADV_HUGEPAGE);
             }
         }
     }
