@@ -791,9 +791,9 @@ impl ParticleCoupling {
 
     /// Fluid momentum inside every owned particle, Σ_cells φ_c u_c and
     /// Σ_cells φ_c (x_c − X_p) × u_c (lattice units), with φ_c the exact fraction of cell c
-    /// covered by the polygon (so the sum changes smoothly as the particle moves): per row,
-    /// the polygon clipped to the row's strip and its area in every column from one pass
-    /// over the strip's edges ([`crate::geometry::column_areas`]).
+    /// covered by the polygon (so the sum changes smoothly as the particle moves), all
+    /// cells of the particle's box from one pass over its edges
+    /// ([`crate::geometry::cell_areas`]).
     ///
     /// u_c is the velocity of this step *with* the IBM force, u* + f/(2ρ) (Guo's velocity,
     /// `force` = this step's force field of the own rows), not the pre-forcing u*. With u*
@@ -813,8 +813,7 @@ impl ParticleCoupling {
         let (h, nx) = (self.h, self.grid.nx);
         let (y0, y1) = (decomp.y0, decomp.y0 + decomp.ny);
         let mut out: Vec<Vec<f64>> = vec![Vec::new(); decomp.size];
-        let (mut lat, mut half, mut strip): (Vec<Vec2>, Vec<Vec2>, Vec<Vec2>) =
-            (Vec::new(), Vec::new(), Vec::new());
+        let mut lat: Vec<Vec2> = Vec::new();
         let mut phi: Vec<f64> = Vec::new();
         for id in &self.local_ids {
             let p = self.world.particle(*id).expect("id from the store");
@@ -834,21 +833,24 @@ impl ParticleCoupling {
                     (lo.x.floor().max(0.0)) as usize,
                     (hi.x.floor() as usize).min(nx - 1),
                 );
-                let (j0, j1) = (
+                // Rows from the own rows' first up to the box's top: the areas of a row
+                // do not depend on where the block starts (see `cell_areas`), so every
+                // rank gets the same bits for the rows it owns.
+                let (j0, jtop) = (
                     (lo.y.floor().max(0.0) as usize).max(y0),
-                    (hi.y.floor() as usize + 1).min(y1),
+                    hi.y.floor() as usize + 1,
                 );
+                let j1 = jtop.min(y1);
+                if j0 >= j1 || i0 > i1 {
+                    continue;
+                }
+                let ncols = i1 + 1 - i0;
+                phi.resize(ncols * (jtop - j0), 0.0);
+                crate::geometry::cell_areas(&lat, i0 as f64, j0 as f64, ncols, jtop - j0, &mut phi);
                 for j in j0..j1 {
-                    // The polygon clipped to this row's strip, and each cell's covered
-                    // fraction φ_c in one pass over its edges.
-                    let y = j as f64;
-                    crate::geometry::clip_half_plane(&lat, 1, y, false, &mut half);
-                    crate::geometry::clip_half_plane(&half, 1, y + 1.0, true, &mut strip);
-                    phi.clear();
-                    phi.resize(i1 + 1 - i0, 0.0);
-                    crate::geometry::column_areas(&strip, y, i0 as f64, &mut phi);
+                    let row = &phi[(j - j0) * ncols..(j - j0 + 1) * ncols];
                     let (mut mx, mut my, mut l) = (0.0, 0.0, 0.0);
-                    for (i, &phi) in (i0..=i1).zip(&phi) {
+                    for (i, &phi) in (i0..=i1).zip(row) {
                         if phi == 0.0 {
                             continue;
                         }

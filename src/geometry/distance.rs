@@ -137,39 +137,95 @@ pub fn clipped_area_in_box(
     shoelace_area(buf)
 }
 
-/// The area of `poly` (a polygon already clipped to a row strip, CCW positive) in each unit
-/// column [x0 + k, x0 + k + 1), k = 0..out.len(), added to `out`: the cut-cell fractions
-/// of one lattice row in lattice units, in one pass over the edges.
+/// The exact area of a simple polygon `poly` (CCW, any shape, lattice units: cell (i, j)
+/// is [i, i + 1] × [j, j + 1]) in every cell of the block of columns `i0 .. i0 + ncols`
+/// and rows `j0 .. j0 + nrows`, into `out` (row-major, `nrows × ncols`, overwritten). The
+/// polygon may extend beyond the block on any side. A row's values do not depend on how
+/// far down the block reaches (the sums run from the top row down), so blocks with the
+/// same top give the same bits in the rows they share. One pass over the edges, then
+/// one over the block.
 ///
-/// The area of the part of a closed curve's interior between two verticals is
-/// −∮ (y − y_ref) dx over the curve's part between them (the vertical pieces of that
-/// part's boundary add nothing to ∮ y dx): each edge adds −Δx · (y at the middle of its
-/// piece − y_ref) to every column its x-range crosses. Cost: the columns the edges
-/// span (≈ twice the row's width) instead of two clippings per cut cell (the same
-/// areas up to round-off; the test compares with that clipping). `y_ref` (the strip's lower
-/// edge) keeps the terms small: a column fully inside a strip of height 1 gets exactly 1.
-pub fn column_areas(poly: &[Vec2], y_ref: f64, x0: f64, out: &mut [f64]) {
+/// By Green's theorem the area of the polygon inside cell (i, j) is
+/// −∮ g_j(y) dx over the polygon's boundary within column i, g_j(y) = clamp(y − j, 0, 1):
+/// the column's vertical sides add nothing. A straight piece of an edge within a column
+/// adds to each row it crosses the exact integral of the clamped linear function, and
+/// −Δx to every row wholly below it; the latter are summed from the top row down. The
+/// same "signed area and cover" accumulation as anti-aliased font rasterisers (e.g.
+/// R. Levien, font-rs, 2016), written here by hand because the lattice needs f64 areas
+/// of a block of cells, not an 8-bit image. Cost: the cells the boundary crosses plus the
+/// block, against two clippings and a pass over the strip per row before.
+pub fn cell_areas(poly: &[Vec2], i0: f64, j0: f64, ncols: usize, nrows: usize, out: &mut [f64]) {
+    assert_eq!(
+        out.len(),
+        ncols * nrows,
+        "cell_areas: out must be nrows × ncols"
+    );
+    out.fill(0.0);
+    if ncols == 0 || nrows == 0 {
+        return;
+    }
+    // `below[r·ncols + c]`: what every row ≤ r of column c gets from pieces above it
+    // (a small buffer per call: the blocks are a few hundred cells).
+    let mut below = vec![0.0; ncols * nrows];
+    let (cols, rows) = (ncols as f64, nrows as f64);
     let n = poly.len();
-    let cols = out.len() as f64;
     for k in 0..n {
-        let (a, b) = (poly[k], poly[(k + 1) % n]);
+        let (a, b) = (poly[k], poly[if k + 1 == n { 0 } else { k + 1 }]);
         if a.x == b.x {
             continue;
         }
         let slope = (b.y - a.y) / (b.x - a.x);
         let sign = if b.x > a.x { -1.0 } else { 1.0 };
-        let (lo, hi) = (a.x.min(b.x) - x0, a.x.max(b.x) - x0);
-        let first = lo.floor().max(0.0);
+        let (lo, hi) = (a.x.min(b.x) - i0, a.x.max(b.x) - i0);
         let last = hi.ceil().min(cols);
-        let mut c = first;
+        let mut c = lo.floor().max(0.0);
+        let y_at = |x: f64| a.y + (x + i0 - a.x) * slope - j0;
         while c < last {
             let (l, r) = (lo.max(c), hi.min(c + 1.0));
-            if r > l {
-                let xm = 0.5 * (l + r) + x0;
-                let ym = a.y + (xm - a.x) * slope - y_ref;
-                out[c as usize] += sign * (r - l) * ym;
+            let w = r - l;
+            if w > 0.0 {
+                let ci = c as usize;
+                let (yl, yr) = (y_at(l), y_at(r));
+                let (ymin, ymax) = (yl.min(yr), yl.max(yr));
+                // Rows crossed: the exact integral of clamp(y − j, 0, 1) over [l, r].
+                let first = ymin.floor().max(0.0);
+                let top = ymax.floor().min(rows - 1.0);
+                let mut j = first;
+                while j <= top {
+                    let (t0, t1) = (ymin - j, ymax - j);
+                    let v = if t1 <= 0.0 {
+                        0.0
+                    } else if t0 >= 1.0 {
+                        w
+                    } else if t1 == t0 {
+                        w * t0
+                    } else {
+                        // Fractions of the piece below 0, within [0, 1] and above 1 in t.
+                        let (p, q) = (t0.max(0.0), t1.min(1.0));
+                        let span = t1 - t0;
+                        w * ((t1 - q) + 0.5 * (q - p) * (p + q)) / span
+                    };
+                    out[j as usize * ncols + ci] += sign * v;
+                    j += 1.0;
+                }
+                // Rows wholly below the piece: −Δx each.
+                if first >= 1.0 {
+                    let rb = (first - 1.0).min(rows - 1.0) as usize;
+                    below[rb * ncols + ci] += sign * w;
+                }
             }
             c += 1.0;
+        }
+    }
+    let mut run = vec![0.0; ncols];
+    for r in (0..nrows).rev() {
+        let (o, bl) = (
+            &mut out[r * ncols..(r + 1) * ncols],
+            &below[r * ncols..(r + 1) * ncols],
+        );
+        for ((o, b), s) in o.iter_mut().zip(bl).zip(run.iter_mut()) {
+            *s += b;
+            *o += *s;
         }
     }
 }
@@ -178,39 +234,55 @@ pub fn column_areas(poly: &[Vec2], y_ref: f64, x0: f64, out: &mut [f64]) {
 mod tests {
     use super::*;
 
-    #[test]
-    fn column_areas_match_clipping_per_cell_for_a_concave_polygon() {
-        // A concave star, in lattice units, straddling several rows and columns.
-        let star: Vec<Vec2> = (0..16)
+    /// A concave 16-point star in lattice units, straddling many cells.
+    fn star() -> Vec<Vec2> {
+        (0..16)
             .map(|k| {
                 let t = k as f64 * std::f64::consts::PI / 8.0 + 0.1;
                 let r = if k % 2 == 0 { 4.3 } else { 1.7 };
                 Vec2::new(10.37 + r * t.cos(), 7.61 + r * t.sin())
             })
-            .collect();
-        let (mut a, mut b, mut strip) = (Vec::new(), Vec::new(), Vec::new());
-        let mut total = 0.0;
-        for j in 2..13 {
-            let y = j as f64;
-            clip_half_plane(&star, 1, y, false, &mut a);
-            clip_half_plane(&a, 1, y + 1.0, true, &mut strip);
-            let mut cols = vec![0.0; 12];
-            column_areas(&strip, y, 4.0, &mut cols);
-            for (k, got) in cols.iter().enumerate() {
-                let x = 4.0 + k as f64;
-                // The reference: the star clipped to the cell.
+            .collect()
+    }
+
+    #[test]
+    fn cell_areas_match_clipping_per_cell_for_a_concave_polygon() {
+        // Reference: Sutherland–Hodgman clipping of the star to each cell (exact up to
+        // round-off); block 12 × 11 from (4, 2) holds the whole star.
+        let star = star();
+        let (ncols, nrows) = (12, 11);
+        let mut got = vec![f64::NAN; ncols * nrows];
+        cell_areas(&star, 4.0, 2.0, ncols, nrows, &mut got);
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        for r in 0..nrows {
+            for c in 0..ncols {
+                let (x, y) = (4.0 + c as f64, 2.0 + r as f64);
                 let want = clipped_area_in_box(&star, x, y, x + 1.0, y + 1.0, &mut a, &mut b);
-                assert!(
-                    (got - want).abs() < 1e-13,
-                    "row {j} col {x}: {got} vs {want}"
-                );
-                if want > 1.0 - 1e-12 {
-                    assert_eq!(*got, 1.0, "an inside cell is exactly covered");
-                }
+                let v = got[r * ncols + c];
+                assert!((v - want).abs() < 1e-12, "cell ({x}, {y}): {v} vs {want}");
             }
-            total += cols.iter().sum::<f64>();
         }
+        let total: f64 = got.iter().sum();
         assert!((total - shoelace_area(&star)).abs() < 1e-11);
+    }
+
+    #[test]
+    fn cell_areas_of_a_block_cut_below_and_above_the_polygon() {
+        // The rows of a block starting higher up are the same bits as the full block's
+        // (what makes the inside sums independent of the slab split); a block whose top
+        // lies below the polygon's gets the covered columns' full cells right.
+        let star = star();
+        let ncols = 12;
+        let mut full = vec![0.0; ncols * 11];
+        cell_areas(&star, 4.0, 2.0, ncols, 11, &mut full);
+        let mut upper = vec![0.0; ncols * 6];
+        cell_areas(&star, 4.0, 7.0, ncols, 6, &mut upper);
+        assert_eq!(&full[5 * ncols..], &upper[..], "same top, same bits");
+        let mut lower = vec![0.0; ncols * 4];
+        cell_areas(&star, 4.0, 2.0, ncols, 4, &mut lower);
+        for (k, (l, f)) in lower.iter().zip(&full[..4 * ncols]).enumerate() {
+            assert!((l - f).abs() < 1e-12, "cell {k}: {l} vs {f}");
+        }
     }
 
     fn square(c: Vec2, r: f64) -> Vec<Vec2> {

@@ -29,9 +29,7 @@ mod predicates;
 /// 2D vector of f64 (m, m/s, N/m … as the context says).
 pub type Vec2 = nalgebra::Vector2<f64>;
 
-pub use distance::{
-    clip_half_plane, clipped_area_in_box, column_areas, polygon_gap, shoelace_area,
-};
+pub use distance::{cell_areas, clip_half_plane, clipped_area_in_box, polygon_gap, shoelace_area};
 pub use overlap::{
     halfplane_overlaps, halfplane_overlaps_into, polygon_overlaps, polygon_overlaps_into,
     OverlapRegion, OverlapScratch,
