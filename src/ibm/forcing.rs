@@ -87,11 +87,27 @@ struct Entry {
     wy: [f64; MAX_SUPPORT],
 }
 
+impl Entry {
+    /// No marker, no cells.
+    const UNUSED: Entry = Entry {
+        marker: 0,
+        home: false,
+        ds: 0.0,
+        support_weight: 0.0,
+        cols: [NONE; MAX_SUPPORT],
+        wrows: [NONE; MAX_SUPPORT],
+        orows: [NONE; MAX_SUPPORT],
+        wx: [0.0; MAX_SUPPORT],
+        wy: [0.0; MAX_SUPPORT],
+    };
+}
+
 /// Stencil bookkeeping of a marker set on one slab: which markers this rank handles
 /// (**active**: the stencil touches an own row, or the marker's home row is an own row),
-/// their kernel weights and cell indices, and for each own row the list of markers whose
-/// stencil covers it, in marker order. Build once per IBM step (the markers do not move
-/// during it) and use for every interpolation and spreading of that step.
+/// their kernel weights and cell indices, and (for the row-parallel loops of large sets)
+/// for each own row the list of markers whose stencil covers it, in marker order. Build
+/// once per IBM step (the markers do not move during it) and use for every interpolation
+/// and spreading of that step.
 #[derive(Clone, Debug, Default)]
 pub struct StencilPlan {
     slab: Option<Slab>,
@@ -105,6 +121,9 @@ pub struct StencilPlan {
     resolved: Vec<Result<Option<Entry>, IbmError>>,
     /// Scratch of `rebuild`: the next free item of each own row.
     fill: Vec<u32>,
+    /// Whether the per-marker loops of this plan run in parallel (decided at `rebuild`;
+    /// the own-row lists exist only then).
+    par: bool,
 }
 
 /// Below this many markers (or with one thread) the per-marker loops of a step run on the
@@ -143,6 +162,20 @@ fn resolve(
     markers: &MarkerSet,
     b: usize,
 ) -> Result<Option<Entry>, IbmError> {
+    let mut e = Entry::UNUSED;
+    Ok(resolve_into(slab, kernel, markers, b, &mut e)?.then_some(e))
+}
+
+/// [`resolve`] into `e` (whether the marker is active): the serial loop resolves straight
+/// into the plan's entry list, without moving each entry through a `Result<Option<_>>`
+/// (those copies were most of the stencils' cost).
+fn resolve_into(
+    slab: &Slab,
+    kernel: DeltaKernel,
+    markers: &MarkerSet,
+    b: usize,
+    e: &mut Entry,
+) -> Result<bool, IbmError> {
     let (w, grid) = (kernel.support(), slab.grid);
     let p = markers.positions()[b];
     let sy = kernel.stencil(p[1]);
@@ -152,19 +185,16 @@ fn resolve(
             .is_some_and(|g| slab.own_row(g).is_some())
     });
     if !(home || touches) {
-        return Ok(None);
+        return Ok(false);
     }
     let sx = kernel.stencil(p[0]);
-    let mut e = Entry {
+    *e = Entry {
         marker: b as u32,
         home,
         ds: markers.arc_lengths()[b],
-        support_weight: 0.0,
-        cols: [NONE; MAX_SUPPORT],
-        wrows: [NONE; MAX_SUPPORT],
-        orows: [NONE; MAX_SUPPORT],
         wx: sx.weights,
         wy: sy.weights,
+        ..Entry::UNUSED
     };
     for k in 0..w {
         if let Some(c) = grid.wrap_col(sx.start + k as isize) {
@@ -196,7 +226,7 @@ fn resolve(
         }
     }
     e.support_weight = sw;
-    Ok(Some(e))
+    Ok(true)
 }
 
 impl StencilPlan {
@@ -223,12 +253,17 @@ impl StencilPlan {
         self.slab = Some(slab);
         self.kernel = kernel;
         self.entries.clear();
+        self.row_start.clear();
+        self.row_items.clear();
+        self.par = false;
         self.n_markers = markers.len();
         if !worth_parallel(markers.len()) {
             // Small sets: a parallel resolve costs more in hand-overs than it saves.
             for b in 0..markers.len() {
-                if let Some(e) = resolve(&slab, kernel, markers, b)? {
-                    self.entries.push(e);
+                self.entries.push(Entry::UNUSED);
+                let e = self.entries.last_mut().expect("just pushed");
+                if !resolve_into(&slab, kernel, markers, b, e)? {
+                    self.entries.pop();
                 }
             }
         } else {
@@ -247,7 +282,12 @@ impl StencilPlan {
                 }
             }
         }
-        // Own-row lists, filled in entry order so each cell sees its markers in marker order.
+        // Own-row lists, filled in entry order so each cell sees its markers in marker order;
+        // only the row-parallel loops read them.
+        self.par = worth_parallel(self.entries.len());
+        if !self.par {
+            return Ok(());
+        }
         let own = slab.own.ny;
         self.row_start.clear();
         self.row_start.resize(own + 1, 0);
@@ -309,16 +349,6 @@ impl StencilPlan {
         self.entries[k].support_weight
     }
 
-    /// The own rows (indices among the own rows) that some active marker's stencil
-    /// covers, increasing: the only rows spreading writes.
-    pub fn touched_rows(&self) -> impl Iterator<Item = usize> + '_ {
-        self.row_start
-            .windows(2)
-            .enumerate()
-            .filter(|(_, w)| w[1] > w[0])
-            .map(|(r, _)| r)
-    }
-
     /// Call `f(column)` for every cell of own row `r` that spreading writes (a cell may
     /// come more than once).
     fn for_row_cells(&self, r: usize, mut f: impl FnMut(usize)) {
@@ -355,9 +385,9 @@ impl StencilPlan {
         }
     }
 
-    /// Whether the per-marker loops of this plan should run in parallel.
+    /// Whether the per-marker loops of this plan run in parallel.
     fn parallel(&self) -> bool {
-        worth_parallel(self.entries.len())
+        self.par
     }
 
     fn nx(&self) -> usize {
