@@ -57,10 +57,55 @@ pub struct ContactState {
 pub const WALL_KEY_BASE: u64 = u64::MAX - 16;
 
 /// Contact states keyed by `(id_a, id_b)`, stored sorted by key (deterministic, mergeable).
-#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+///
+/// The states of all pairs lie in one array (pair k owns `states[starts[k]..starts[k+1]]`),
+/// so a force evaluation that rebuilds the history into a cleared one allocates nothing:
+/// a vector per pair cost one allocation and one free per contact and force evaluation,
+/// about a sixth of the DEM's time in a resting pile. Serialised as before (keys and one
+/// list of states per key), so checkpoints are unchanged.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(from = "HistoryRepr", into = "HistoryRepr")]
 pub struct ContactHistory {
     keys: Vec<(u64, u64)>,
+    /// `keys.len() + 1` offsets into `states`.
+    starts: Vec<usize>,
+    states: Vec<ContactState>,
+}
+
+/// The serialised form of [`ContactHistory`]: the states of each key as their own list.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct HistoryRepr {
+    keys: Vec<(u64, u64)>,
     states: Vec<Vec<ContactState>>,
+}
+
+impl From<HistoryRepr> for ContactHistory {
+    fn from(r: HistoryRepr) -> Self {
+        let mut h = ContactHistory::new();
+        for (key, states) in r.keys.into_iter().zip(r.states) {
+            h.push_slice(key, &states);
+        }
+        h
+    }
+}
+
+impl From<ContactHistory> for HistoryRepr {
+    fn from(h: ContactHistory) -> Self {
+        HistoryRepr {
+            keys: h.keys.clone(),
+            states: h.iter().map(|(_, s)| s.to_vec()).collect(),
+        }
+    }
+}
+
+impl Default for ContactHistory {
+    fn default() -> Self {
+        Self {
+            keys: Vec::new(),
+            starts: vec![0],
+            states: Vec::new(),
+        }
+    }
 }
 
 impl ContactHistory {
@@ -79,16 +124,23 @@ impl ContactHistory {
         self.keys.is_empty()
     }
 
-    /// Remove everything.
+    /// Remove everything (keeping the allocations).
     pub fn clear(&mut self) {
         self.keys.clear();
+        self.starts.clear();
+        self.starts.push(0);
         self.states.clear();
+    }
+
+    /// The states of pair number k.
+    fn at(&self, k: usize) -> &[ContactState] {
+        &self.states[self.starts[k]..self.starts[k + 1]]
     }
 
     /// Stored states of a pair (empty if the pair was not in contact).
     pub fn get(&self, key: (u64, u64)) -> &[ContactState] {
         match self.keys.binary_search(&key) {
-            Ok(i) => &self.states[i],
+            Ok(i) => self.at(i),
             Err(_) => &[],
         }
     }
@@ -96,10 +148,25 @@ impl ContactHistory {
     /// Append the states of a pair; keys must be pushed in increasing order (the broad phase
     /// order) or the history is re-sorted by [`ContactHistory::finish`].
     pub fn push(&mut self, key: (u64, u64), states: Vec<ContactState>) {
+        self.push_slice(key, &states);
+    }
+
+    /// [`push`](Self::push) from a slice (no allocation once the history has grown).
+    pub fn push_slice(&mut self, key: (u64, u64), states: &[ContactState]) {
         if !states.is_empty() {
             self.keys.push(key);
-            self.states.push(states);
+            self.states.extend_from_slice(states);
+            self.starts.push(self.states.len());
         }
+    }
+
+    /// Rebuild from (key, states) in the given order.
+    fn rebuild<'a>(&mut self, parts: impl IntoIterator<Item = ((u64, u64), &'a [ContactState])>) {
+        let mut h = ContactHistory::new();
+        for (key, states) in parts {
+            h.push_slice(key, states);
+        }
+        *self = h;
     }
 
     /// Ensure keys are sorted (stable, so each pair's regions keep their order).
@@ -109,13 +176,8 @@ impl ContactHistory {
         }
         let mut idx: Vec<usize> = (0..self.keys.len()).collect();
         idx.sort_by_key(|&i| self.keys[i]);
-        let keys = idx.iter().map(|&i| self.keys[i]).collect();
-        let states = idx
-            .iter()
-            .map(|&i| std::mem::take(&mut self.states[i]))
-            .collect();
-        self.keys = keys;
-        self.states = states;
+        let old = std::mem::take(self);
+        self.rebuild(idx.iter().map(|&i| (old.keys[i], old.at(i))));
     }
 
     /// All pairs and states in key order (for checkpoints and migration).
@@ -123,61 +185,81 @@ impl ContactHistory {
         self.keys
             .iter()
             .copied()
-            .zip(self.states.iter().map(|v| v.as_slice()))
+            .enumerate()
+            .map(|(k, key)| (key, self.at(k)))
     }
 
     /// Add the entries of `other` whose keys are not here yet, keeping key order (migration:
     /// a particle arriving on a rank brings the states of its contacts; a pair known on
     /// both sides holds the same states there, so the first copy wins).
     pub fn merge(&mut self, other: impl IntoIterator<Item = ((u64, u64), Vec<ContactState>)>) {
+        let mut add: Vec<((u64, u64), Vec<ContactState>)> = Vec::new();
         for (key, states) in other {
-            if states.is_empty() {
+            if states.is_empty() || self.keys.binary_search(&key).is_ok() {
                 continue;
             }
-            if let Err(i) = self.keys.binary_search(&key) {
-                self.keys.insert(i, key);
-                self.states.insert(i, states);
+            // The first copy of a key wins among the new entries too.
+            if add.iter().all(|(k, _)| *k != key) {
+                add.push((key, states));
             }
         }
+        if add.is_empty() {
+            return;
+        }
+        add.sort_by_key(|(k, _)| *k);
+        let old = std::mem::take(self);
+        let mut merged: Vec<((u64, u64), &[ContactState])> = old.iter().collect();
+        merged.extend(add.iter().map(|(k, s)| (*k, s.as_slice())));
+        merged.sort_by_key(|(k, _)| *k);
+        self.rebuild(merged);
     }
 
     /// Keep only the pairs for which `keep(key)` is true (e.g. drop pairs of a migrated particle).
     pub fn retain(&mut self, mut keep: impl FnMut((u64, u64)) -> bool) {
-        let mut k = 0;
-        for i in 0..self.keys.len() {
-            if keep(self.keys[i]) {
-                self.keys.swap(k, i);
-                self.states.swap(k, i);
-                k += 1;
-            }
+        if self.keys.iter().all(|k| keep(*k)) {
+            return;
         }
-        self.keys.truncate(k);
-        self.states.truncate(k);
+        let old = std::mem::take(self);
+        let kept: Vec<bool> = old.keys.iter().map(|k| keep(*k)).collect();
+        self.rebuild(old.iter().zip(kept).filter(|(_, k)| *k).map(|(e, _)| e));
     }
 }
 
 /// Match this step's regions (contact point, chord width) to last step's states of the same
 /// pair: for each region in order, the nearest unused state closer than max(d_old, d_new).
 pub fn match_regions(old: &[ContactState], new: &[(Vec2, f64)]) -> Vec<Option<usize>> {
-    let mut used = vec![false; old.len()];
-    new.iter()
-        .map(|&(p, w)| {
-            let mut best: Option<(usize, f64)> = None;
-            for (k, s) in old.iter().enumerate() {
-                if used[k] {
-                    continue;
-                }
-                let dist = (s.point - p).norm();
-                if dist <= s.width.max(w) && best.map_or(true, |(_, bd)| dist < bd) {
-                    best = Some((k, dist));
-                }
+    let (mut used, mut out) = (Vec::new(), Vec::new());
+    match_regions_into(old, new.iter().copied(), &mut used, &mut out);
+    out
+}
+
+/// [`match_regions`] into `out` (cleared first), with `used` as scratch: no allocation once
+/// the buffers have grown.
+pub fn match_regions_into(
+    old: &[ContactState],
+    new: impl Iterator<Item = (Vec2, f64)>,
+    used: &mut Vec<bool>,
+    out: &mut Vec<Option<usize>>,
+) {
+    used.clear();
+    used.resize(old.len(), false);
+    out.clear();
+    out.extend(new.map(|(p, w)| {
+        let mut best: Option<(usize, f64)> = None;
+        for (k, s) in old.iter().enumerate() {
+            if used[k] {
+                continue;
             }
-            best.map(|(k, _)| {
-                used[k] = true;
-                k
-            })
+            let dist = (s.point - p).norm();
+            if dist <= s.width.max(w) && best.map_or(true, |(_, bd)| dist < bd) {
+                best = Some((k, dist));
+            }
+        }
+        best.map(|(k, _)| {
+            used[k] = true;
+            k
         })
-        .collect()
+    }));
 }
 
 /// Incremental tangential spring with the Coulomb cap (paper Eq. 8), without damping.
@@ -288,4 +370,76 @@ pub fn tangential_dashpot(zeta: f64, kt: f64, m_t: f64) -> f64 {
 #[inline]
 pub fn torque_of(f: Vec2, x: Vec2, c: Vec2) -> f64 {
     cross(x - c, f)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn state(x: f64) -> ContactState {
+        ContactState {
+            point: Vec2::new(x, -x),
+            width: 0.5,
+            area: x * 1e-3,
+            area_max: x * 2e-3,
+            spring: Vec2::new(0.25 * x, 0.0),
+            sliding: x > 2.0,
+        }
+    }
+
+    #[test]
+    fn history_serialises_as_keys_and_one_list_per_pair() {
+        // Checkpoints written before the flat storage hold this shape; it must read back
+        // and be written the same way.
+        let mut h = ContactHistory::new();
+        h.push_slice((1, 2), &[state(1.0), state(2.0)]);
+        h.push((1, 5), vec![state(3.0)]);
+        h.push_slice((2, 3), &[]);
+        let json = serde_json::to_value(&h).unwrap();
+        let want = serde_json::json!({
+            "keys": [[1, 2], [1, 5]],
+            "states": [
+                [serde_json::to_value(state(1.0)).unwrap(), serde_json::to_value(state(2.0)).unwrap()],
+                [serde_json::to_value(state(3.0)).unwrap()],
+            ],
+        });
+        assert_eq!(json, want);
+        let back: ContactHistory = serde_json::from_value(json).unwrap();
+        assert_eq!(back, h);
+        assert_eq!(back.get((1, 2)), &[state(1.0), state(2.0)]);
+        assert_eq!(back.get((1, 5)), &[state(3.0)]);
+        assert!(back.get((2, 3)).is_empty(), "empty pairs are not stored");
+    }
+
+    #[test]
+    fn history_merge_retain_and_finish_keep_key_order() {
+        let mut h = ContactHistory::new();
+        h.push_slice((2, 9), &[state(1.0)]);
+        h.push_slice((1, 4), &[state(2.0), state(3.0)]);
+        h.finish();
+        let keys: Vec<_> = h.iter().map(|(k, _)| k).collect();
+        assert_eq!(keys, [(1, 4), (2, 9)]);
+        assert_eq!(
+            h.get((1, 4)),
+            &[state(2.0), state(3.0)],
+            "regions keep their order"
+        );
+        // Known keys keep their states; among new ones the first copy wins.
+        h.merge([
+            ((2, 9), vec![state(7.0)]),
+            ((1, 7), vec![state(4.0)]),
+            ((1, 7), vec![state(8.0)]),
+            ((0, 3), vec![]),
+        ]);
+        let keys: Vec<_> = h.iter().map(|(k, _)| k).collect();
+        assert_eq!(keys, [(1, 4), (1, 7), (2, 9)]);
+        assert_eq!(h.get((2, 9)), &[state(1.0)]);
+        assert_eq!(h.get((1, 7)), &[state(4.0)]);
+        h.retain(|(a, b)| a != 7 && b != 7);
+        let keys: Vec<_> = h.iter().map(|(k, _)| k).collect();
+        assert_eq!(keys, [(1, 4), (2, 9)]);
+        assert_eq!(h.get((1, 4)), &[state(2.0), state(3.0)]);
+        h.clear();
+        assert!(h.is_empty() && h.get((1, 4)).is_empty());
+    }
 }

@@ -22,7 +22,7 @@ use std::sync::Arc;
 use crate::dem::broadphase::BroadPhase;
 use crate::dem::contact::{region_force, ContactParams};
 use crate::dem::friction::{
-    inverse_point_mass, match_regions, tangential_dashpot, tangential_mass,
+    inverse_point_mass, match_regions_into, tangential_dashpot, tangential_mass,
     tangential_update_damped, torque_of, ContactHistory, ContactState, WALL_KEY_BASE,
 };
 use crate::dem::particle::{Particle, ParticleStore, Role, StoreError};
@@ -582,8 +582,18 @@ struct ForceScratch {
     binned: Vec<usize>,
     overlap: OverlapScratch,
     regions: Vec<OverlapRegion>,
+    region: RegionScratch,
     pairs_next: ContactHistory,
     walls_next: ContactHistory,
+}
+
+/// Buffers of [`contact_regions`]: the region matching and the states it makes (copied
+/// into the new history), so a contact costs no allocation.
+#[derive(Clone, Debug, Default)]
+struct RegionScratch {
+    used: Vec<bool>,
+    matched: Vec<Option<usize>>,
+    states: Vec<ContactState>,
 }
 
 impl DemWorld {
@@ -1274,14 +1284,15 @@ impl DemWorld {
                 }
                 let key = (p.id, WALL_KEY_BASE + side.index());
                 let old = self.remapped(self.wall_history.get(key), p.pos);
-                let states = contact_regions(&cp, p, None, regions, &old, dt, &mut |c| {
+                let mut sink = |c: RegionContribution| {
                     acc[i].force += c.force_a;
                     acc[i].torque += c.torque_a;
                     potential += c.potential;
                     stats.wall_regions += 1;
                     stats.sliding += c.sliding as usize;
-                });
-                new_walls.push(key, states);
+                };
+                contact_regions(&cp, p, None, regions, &old, dt, &mut sink, &mut sc.region);
+                new_walls.push_slice(key, &sc.region.states);
             }
         }
 
@@ -1360,7 +1371,7 @@ impl DemWorld {
             let mut ta = 0.0;
             let mut fb = Vec2::zeros();
             let mut tb = 0.0;
-            let states = contact_regions(&cp, a, Some(b), regions, &old, dt, &mut |c| {
+            let mut sink = |c: RegionContribution| {
                 fa += c.force_a;
                 ta += c.torque_a;
                 fb -= c.force_a;
@@ -1368,12 +1379,22 @@ impl DemWorld {
                 potential += c.potential;
                 stats.pair_regions += 1;
                 stats.sliding += c.sliding as usize;
-            });
+            };
+            contact_regions(
+                &cp,
+                a,
+                Some(b),
+                regions,
+                &old,
+                dt,
+                &mut sink,
+                &mut sc.region,
+            );
             acc[i].force += fa;
             acc[i].torque += ta;
             acc[j].force += fb;
             acc[j].torque += tb;
-            new_pairs.push(key, states);
+            new_pairs.push_slice(key, &sc.region.states);
         }
 
         // Under a mask the others keep their cached force: zero, since they touch nothing
@@ -1537,7 +1558,9 @@ struct RegionContribution {
 }
 
 /// Forces of the regions of one pair (b = `None`: a wall), with history matching, restitution
-/// and friction. Calls `sink` per region in order and returns the new contact states.
+/// and friction. Calls `sink` per region in order and leaves the new contact states in
+/// `sc.states`.
+#[allow(clippy::too_many_arguments)]
 fn contact_regions(
     cp: &ContactParams,
     a: &Particle,
@@ -1546,14 +1569,17 @@ fn contact_regions(
     old: &[ContactState],
     dt: f64,
     sink: &mut dyn FnMut(RegionContribution),
-) -> Vec<ContactState> {
-    let pts: Vec<(Vec2, f64)> = regions
-        .iter()
-        .map(|r| (r.contact_point, r.grad.norm()))
-        .collect();
-    let matched = match_regions(old, &pts);
-    let mut states = Vec::with_capacity(regions.len());
-    for (r, m) in regions.iter().zip(matched) {
+    sc: &mut RegionScratch,
+) {
+    match_regions_into(
+        old,
+        regions.iter().map(|r| (r.contact_point, r.grad.norm())),
+        &mut sc.used,
+        &mut sc.matched,
+    );
+    let states = &mut sc.states;
+    states.clear();
+    for (r, &m) in regions.iter().zip(&sc.matched) {
         if r.area.is_nan() || r.area <= 0.0 {
             continue;
         }
@@ -1612,5 +1638,4 @@ fn contact_regions(
             sliding,
         });
     }
-    states
 }
