@@ -58,17 +58,18 @@ pub const WALL_KEY_BASE: u64 = u64::MAX - 16;
 
 /// Contact states keyed by `(id_a, id_b)`, stored sorted by key (deterministic, mergeable).
 ///
-/// The states of all pairs lie in one array (pair k owns `states[starts[k]..starts[k+1]]`),
+/// The states of all pairs lie in one array (pair k owns `states[ends[k − 1]..ends[k]]`),
 /// so a force evaluation that rebuilds the history into a cleared one allocates nothing:
 /// a vector per pair cost one allocation and one free per contact and force evaluation,
 /// about a sixth of the DEM's time in a resting pile. Serialised as before (keys and one
 /// list of states per key), so checkpoints are unchanged.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(from = "HistoryRepr", into = "HistoryRepr")]
 pub struct ContactHistory {
     keys: Vec<(u64, u64)>,
-    /// `keys.len() + 1` offsets into `states`.
-    starts: Vec<usize>,
+    /// End of each pair's states in `states` (the start is the previous pair's end, or 0):
+    /// an empty history holds no allocation, so taking one out of a scratch is free.
+    ends: Vec<usize>,
     states: Vec<ContactState>,
 }
 
@@ -98,16 +99,6 @@ impl From<ContactHistory> for HistoryRepr {
     }
 }
 
-impl Default for ContactHistory {
-    fn default() -> Self {
-        Self {
-            keys: Vec::new(),
-            starts: vec![0],
-            states: Vec::new(),
-        }
-    }
-}
-
 impl ContactHistory {
     /// An empty history.
     pub fn new() -> Self {
@@ -127,14 +118,14 @@ impl ContactHistory {
     /// Remove everything (keeping the allocations).
     pub fn clear(&mut self) {
         self.keys.clear();
-        self.starts.clear();
-        self.starts.push(0);
+        self.ends.clear();
         self.states.clear();
     }
 
     /// The states of pair number k.
     fn at(&self, k: usize) -> &[ContactState] {
-        &self.states[self.starts[k]..self.starts[k + 1]]
+        let start = if k == 0 { 0 } else { self.ends[k - 1] };
+        &self.states[start..self.ends[k]]
     }
 
     /// Stored states of a pair (empty if the pair was not in contact).
@@ -156,7 +147,7 @@ impl ContactHistory {
         if !states.is_empty() {
             self.keys.push(key);
             self.states.extend_from_slice(states);
-            self.starts.push(self.states.len());
+            self.ends.push(self.states.len());
         }
     }
 
