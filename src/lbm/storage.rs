@@ -153,7 +153,7 @@ impl Populations {
 /// immersed boundary reads near each particle miss the TLB on nearly every plane.
 /// Called before the first write, so the pages are faulted in huge. A hint only: the
 /// values are the same either way.
-pub(crate) fn advise_huge_pages(data: &[f64]) {
+fn advise_huge_pages(data: &[f64]) {
     #[cfg(target_os = "linux")]
     {
         const HUGE: usize = 2 << 20;
