@@ -168,7 +168,7 @@ fn resolve(
 
 /// [`resolve`] into `e` (whether the marker is active): the serial loop resolves straight
 /// into the plan's entry list, without moving each entry through a `Result<Option<_>>`
-/// (those copies were most of the stencils' cost).
+/// (the profile had put most of the stencils' time on those copies).
 fn resolve_into(
     slab: &Slab,
     kernel: DeltaKernel,
