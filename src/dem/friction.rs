@@ -217,15 +217,8 @@ impl ContactHistory {
 }
 
 /// Match this step's regions (contact point, chord width) to last step's states of the same
-/// pair: for each region in order, the nearest unused state closer than max(d_old, d_new).
-pub fn match_regions(old: &[ContactState], new: &[(Vec2, f64)]) -> Vec<Option<usize>> {
-    let (mut used, mut out) = (Vec::new(), Vec::new());
-    match_regions_into(old, new.iter().copied(), &mut used, &mut out);
-    out
-}
-
-/// [`match_regions`] into `out` (cleared first), with `used` as scratch: no allocation once
-/// the buffers have grown.
+/// pair: for each region in order, the nearest unused state closer than max(d_old, d_new),
+/// into `out` (cleared first; `used` is scratch, so nothing is allocated once grown).
 pub fn match_regions_into(
     old: &[ContactState],
     new: impl Iterator<Item = (Vec2, f64)>,
