@@ -13,6 +13,8 @@ pub struct RowSpans {
     spans: Vec<(usize, usize)>,
     /// (row, x0, x1) of every box row, before merging.
     pending: Vec<(usize, usize, usize)>,
+    /// Scratch of `finish`: the pending spans grouped by row.
+    by_row: Vec<(usize, usize)>,
 }
 
 impl RowSpans {
@@ -31,24 +33,46 @@ impl RowSpans {
     /// Merge the boxes added since [`begin`](Self::begin) into the spans of rows `0..ny`
     /// (rows ≥ ny are dropped).
     pub fn finish(&mut self, ny: usize) {
-        self.pending.sort_unstable();
+        // Grouped by row with a counting pass (rows are few and known), each row's few
+        // spans then sorted: a sort of all box rows at once was a visible part of the
+        // coupled step. The same spans either way.
         self.start.clear();
+        self.start.resize(ny + 2, 0);
+        for &(y, _, _) in &self.pending {
+            if y < ny {
+                self.start[y + 2] += 1;
+            }
+        }
+        for y in 2..ny + 2 {
+            self.start[y] += self.start[y - 1];
+        }
+        // start[y + 1] is now the first slot of row y: filling moves it to row y's end.
+        self.by_row.clear();
+        self.by_row.resize(self.start[ny + 1], (0, 0));
+        for &(y, a, b) in &self.pending {
+            if y < ny {
+                let k = &mut self.start[y + 1];
+                self.by_row[*k] = (a, b);
+                *k += 1;
+            }
+        }
+        self.start.pop();
         self.spans.clear();
-        let mut k = 0;
         for y in 0..ny {
-            self.start.push(self.spans.len());
-            while k < self.pending.len() && self.pending[k].0 == y {
-                let (_, a, b) = self.pending[k];
-                let in_row = self.spans.len() > self.start[y];
+            let row = &mut self.by_row[self.start[y]..self.start[y + 1]];
+            row.sort_unstable();
+            self.start[y] = self.spans.len();
+            let first = self.spans.len();
+            for &(a, b) in row.iter() {
+                let in_row = self.spans.len() > first;
                 match self.spans.last_mut() {
                     // Overlapping or adjacent to the last span of this row: extend it.
                     Some(last) if in_row && a <= last.1 => last.1 = last.1.max(b),
                     _ => self.spans.push((a, b)),
                 }
-                k += 1;
             }
         }
-        self.start.push(self.spans.len());
+        self.start[ny] = self.spans.len();
     }
 
     /// Number of rows.
