@@ -888,56 +888,73 @@ impl ParticleCoupling {
         inside_rows: Option<Vec<Vec<f64>>>,
         idle: &mut dyn FnMut() -> bool,
     ) -> Result<(), ParticleError> {
-        // One exchange for both: per destination [number of marker-force words, marker
-        // forces (id, index, F_x, F_y)…, inside row sums (id, row, m_x, m_y, l)…].
-        let size = self.exchange.slabs().len();
-        let mut out: Vec<Vec<f64>> = vec![vec![0.0]; size];
+        // One exchange for both: per IBM partner [number of marker-force words, marker
+        // forces (id, index, F_x, F_y)…, inside row sums (id, row, m_x, m_y, l)…]. What
+        // stays on this rank is not packed: its forces go straight to their place and its
+        // row sums into the list (packing and copying them was most of this function).
+        let me = mpi::traits::Communicator::rank(world) as usize;
+        let slot = |q: usize, partners: &[usize]| {
+            partners
+                .binary_search(&q)
+                .unwrap_or_else(|_| panic!("IBM loads for rank {q}, not an IBM partner (a bug)"))
+        };
+        let starts: HashMap<u64, usize> = self
+            .markers
+            .particles()
+            .iter()
+            .map(|pm| (pm.id, pm.markers.start))
+            .collect();
+        let mut forces = vec![[0.0f64; 2]; self.markers.len()];
+        let mut send: Vec<Vec<f64>> = vec![vec![0.0]; self.partners.len()];
         // Home forces come grouped by particle (marker order): one owner lookup per particle.
         let mut last = None;
         for hf in self.mdf.home_forces() {
             let owner = same_as_last(&mut last, hf.particle, |id| self.owner_of(id));
-            out[owner].extend_from_slice(&[
-                hf.particle as f64,
-                hf.index as f64,
-                hf.force[0],
-                hf.force[1],
-            ]);
+            if owner == me {
+                forces[starts[&hf.particle] + hf.index as usize] = hf.force;
+            } else {
+                send[slot(owner, &self.partners)].extend_from_slice(&[
+                    hf.particle as f64,
+                    hf.index as f64,
+                    hf.force[0],
+                    hf.force[1],
+                ]);
+            }
         }
-        for o in &mut out {
+        for o in &mut send {
             o[0] = (o.len() - 1) as f64;
         }
         let has_inside = inside_rows.is_some();
-        if let Some(rows) = inside_rows {
-            for (o, r) in out.iter_mut().zip(rows) {
-                o.extend_from_slice(&r);
+        let mut rows_in: Vec<f64> = Vec::new();
+        if let Some(mut rows) = inside_rows {
+            rows_in = std::mem::take(&mut rows[me]);
+            for (q, r) in rows.into_iter().enumerate() {
+                if !r.is_empty() {
+                    send[slot(q, &self.partners)].extend_from_slice(&r);
+                }
             }
         }
         // Only IBM partners share particles with this rank (see `ibm_partners`).
-        let me = mpi::traits::Communicator::rank(world) as usize;
-        for (q, o) in out.iter().enumerate() {
-            assert!(
-                o.len() == 1 || q == me || self.partners.binary_search(&q).is_ok(),
-                "IBM loads for rank {q}, which is not an IBM partner (a bug)"
-            );
-        }
-        let send: Vec<Vec<f64>> = self.partners.iter().map(|&q| out[q].clone()).collect();
         let got = parallel::exchange_with(world, &self.partners, &send, TAG_LOADS, idle);
-        let (mut all, mut rows_in): (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
         // Placement by marker index and sorting of the row sums below make the order of
         // the parts irrelevant.
-        for part in std::iter::once(&out[me]).chain(got.iter()) {
+        let mut last = None;
+        for part in &got {
             let nf = part[0] as usize;
-            all.extend_from_slice(&part[1..1 + nf]);
+            for q in part[1..1 + nf].chunks_exact(FORCE_WORDS) {
+                let start = same_as_last(&mut last, q[0] as u64, |id| starts[&id]);
+                forces[start + q[1] as usize] = [q[2], q[3]];
+            }
             rows_in.extend_from_slice(&part[1 + nf..]);
         }
         let inside = has_inside.then(|| {
-            // Sort the row sums by (particle, row): the same order whatever the decomposition.
+            // Sum by (particle, row): the same order whatever the decomposition. The rows
+            // of one rank come in that order already; only parts from several need a sort.
             let mut rows: Vec<&[f64]> = rows_in.chunks_exact(ROW_WORDS).collect();
-            rows.sort_by(|a, b| {
-                (a[0], a[1])
-                    .partial_cmp(&(b[0], b[1]))
-                    .expect("finite keys")
-            });
+            let key = |r: &[f64]| (r[0], r[1]);
+            if !rows.windows(2).all(|w| key(w[0]) <= key(w[1])) {
+                rows.sort_by(|a, b| key(a).partial_cmp(&key(b)).expect("finite keys"));
+            }
             let mut sums: BTreeMap<u64, [f64; 3]> = BTreeMap::new();
             for r in rows {
                 let o = sums.entry(r[0] as u64).or_default();
@@ -947,18 +964,6 @@ impl ParticleCoupling {
             }
             sums
         });
-        let starts: HashMap<u64, usize> = self
-            .markers
-            .particles()
-            .iter()
-            .map(|pm| (pm.id, pm.markers.start))
-            .collect();
-        let mut forces = vec![[0.0f64; 2]; self.markers.len()];
-        let mut last = None;
-        for q in all.chunks_exact(FORCE_WORDS) {
-            let start = same_as_last(&mut last, q[0] as u64, |id| starts[&id]);
-            forces[start + q[1] as usize] = [q[2], q[3]];
-        }
         let lat = particle_loads(&self.markers, &forces)?;
         let ids = self.local_ids.clone();
         for (id, l) in ids.iter().zip(lat) {
