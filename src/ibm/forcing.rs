@@ -140,18 +140,56 @@ impl Entry {
     /// Call `f(cell, k, a)` for the own-row cells of this stencil (cell = `r * nx +
     /// column` among the own rows; stencil row k, column a), rows outer, columns inner.
     #[inline]
-    fn for_own_cells(&self, w: usize, nx: usize, mut f: impl FnMut(usize, usize, usize)) {
-        for k in 0..w {
+    fn for_own_cells(&self, w: usize, nx: usize, f: impl FnMut(usize, usize, usize)) {
+        // With the support a constant the loops unroll: the stencil loops of a step
+        // spent much of their time on loop control for 2 × 2 stencils.
+        match w {
+            2 => self.for_own_cells_w::<2>(nx, f),
+            3 => self.for_own_cells_w::<3>(nx, f),
+            _ => self.for_own_cells_w::<MAX_SUPPORT>(nx, f),
+        }
+    }
+
+    #[inline(always)]
+    fn for_own_cells_w<const W: usize>(&self, nx: usize, mut f: impl FnMut(usize, usize, usize)) {
+        for k in 0..W {
             if self.orows[k] == NONE {
                 continue;
             }
             let o = self.orows[k] as usize * nx;
-            for a in 0..w {
+            for a in 0..W {
                 if self.cols[a] != NONE {
                     f(o + self.cols[a] as usize, k, a);
                 }
             }
         }
+    }
+
+    /// Σ over the stencil of w · g(cell) with window rows (`wrows`), rows outer, columns
+    /// inner (a fixed order).
+    #[inline(always)]
+    fn gather_w<const W: usize>(
+        &self,
+        nx: usize,
+        mut g: impl FnMut(usize) -> [f64; 2],
+    ) -> [f64; 2] {
+        let mut s = [0.0; 2];
+        for k in 0..W {
+            if self.wrows[k] == NONE {
+                continue;
+            }
+            let base = self.wrows[k] as usize * nx;
+            for a in 0..W {
+                if self.cols[a] == NONE {
+                    continue;
+                }
+                let wt = self.wy[k] * self.wx[a];
+                let v = g(base + self.cols[a] as usize);
+                s[0] += wt * v[0];
+                s[1] += wt * v[1];
+            }
+        }
+        s
     }
 }
 
@@ -176,7 +214,23 @@ fn resolve_into(
     b: usize,
     e: &mut Entry,
 ) -> Result<bool, IbmError> {
-    let (w, grid) = (kernel.support(), slab.grid);
+    match kernel.support() {
+        2 => resolve_into_w::<2>(slab, kernel, markers, b, e),
+        3 => resolve_into_w::<3>(slab, kernel, markers, b, e),
+        _ => resolve_into_w::<MAX_SUPPORT>(slab, kernel, markers, b, e),
+    }
+}
+
+/// [`resolve_into`] for a kernel of support `W` (loops with constant bounds unroll).
+#[inline(always)]
+fn resolve_into_w<const W: usize>(
+    slab: &Slab,
+    kernel: DeltaKernel,
+    markers: &MarkerSet,
+    b: usize,
+    e: &mut Entry,
+) -> Result<bool, IbmError> {
+    let (w, grid) = (W, slab.grid);
     let p = markers.positions()[b];
     let sy = kernel.stencil(p[1]);
     let home = slab.own_row(markers.home_row(b, &grid)).is_some();
@@ -427,25 +481,13 @@ impl StencilPlan {
 
     /// Σ over the stencil of w · g(cell), rows outer, columns inner (a fixed order).
     #[inline]
-    fn gather(&self, e: &Entry, mut g: impl FnMut(usize) -> [f64; 2]) -> [f64; 2] {
-        let (w, nx) = (self.kernel.support(), self.nx());
-        let mut s = [0.0; 2];
-        for k in 0..w {
-            if e.wrows[k] == NONE {
-                continue;
-            }
-            let base = e.wrows[k] as usize * nx;
-            for a in 0..w {
-                if e.cols[a] == NONE {
-                    continue;
-                }
-                let wt = e.wy[k] * e.wx[a];
-                let v = g(base + e.cols[a] as usize);
-                s[0] += wt * v[0];
-                s[1] += wt * v[1];
-            }
+    fn gather(&self, e: &Entry, g: impl FnMut(usize) -> [f64; 2]) -> [f64; 2] {
+        let nx = self.nx();
+        match self.kernel.support() {
+            2 => e.gather_w::<2>(nx, g),
+            3 => e.gather_w::<3>(nx, g),
+            _ => e.gather_w::<MAX_SUPPORT>(nx, g),
         }
-        s
     }
 
     /// Interpolate a vector field given on the window (row-major `window.ny × nx`) at every
