@@ -482,7 +482,8 @@ fn cmd_bench_case(
     };
     let (mut best_f, mut best_p) = (0.0f64, 0.0f64);
     for r in 0..reps.max(1) {
-        let f = coupling::run(world, &fluid, &opts)?.mlups;
+        let alone = coupling::run(world, &fluid, &opts)?;
+        let f = alone.mlups;
         let coupled = coupling::run(world, &case, &opts)?;
         let p = coupled.mlups;
         best_f = best_f.max(f);
@@ -492,14 +493,17 @@ fn cmd_bench_case(
                 "rep {r}: fluid only {f:.2} MLUPS, with {} particles {p:.2} MLUPS",
                 case.particles.len()
             );
-            // Where the coupled step's time went, ms per step on each rank.
-            for (rank, st) in coupled.stage_seconds.iter().enumerate() {
-                let parts: Vec<String> = st
-                    .named()
-                    .iter()
-                    .map(|(name, s)| format!("{name} {:.3}", s * 1e3 / steps as f64))
-                    .collect();
-                println!("  rank {rank} ms/step: {}", parts.join(", "));
+            // Where each step's time went, ms per step on each rank: the fluid alone
+            // (its sweep includes the halo), then with the particles.
+            for (what, run) in [("fluid only", &alone), ("coupled", &coupled)] {
+                for (rank, st) in run.stage_seconds.iter().enumerate() {
+                    let parts: Vec<String> = st
+                        .named()
+                        .iter()
+                        .map(|(name, s)| format!("{name} {:.3}", s * 1e3 / steps as f64))
+                        .collect();
+                    println!("  {what}, rank {rank} ms/step: {}", parts.join(", "));
+                }
             }
         }
     }
