@@ -155,6 +155,20 @@ pub fn fill_x_sides(pops: &mut Populations, sides: &Sides, place: &SlabPlace) {
         (nx, [3usize, 6, 7], 0, &sides.right),
     ];
     for (gx, dirs, wrap_x, side) in cols {
+        if *side == Side::Wall {
+            // Resting walls (most cases): plain copies, without the per-link side match
+            // and profile coordinate (which were most of the halo fill's time).
+            for gy in -1..=ny {
+                for &i in &dirs {
+                    let t = (gx + CX[i] as isize, gy + CY[i] as isize);
+                    if (0..ny).contains(&t.1) {
+                        let v = pops.get(OPP[i], t.0, t.1);
+                        pops.set(i, gx, gy, v);
+                    }
+                }
+            }
+            continue;
+        }
         for gy in -1..=ny {
             for &i in &dirs {
                 let v = if side.is_periodic() {
@@ -189,6 +203,23 @@ pub fn fill_y_sides(pops: &mut Populations, sides: &Sides, place: &SlabPlace) {
         rows.push((ny, DOWN, &sides.top));
     }
     for (gy, dirs, side) in rows {
+        if *side == Side::Wall {
+            // As in `fill_x_sides`: plain copies for a resting wall.
+            for gx in -1..=nx {
+                for &i in &dirs {
+                    let mut tx = gx + CX[i] as isize;
+                    let ty = gy + CY[i] as isize;
+                    if xper {
+                        tx = tx.rem_euclid(nx);
+                    }
+                    if (0..nx).contains(&tx) && (0..ny).contains(&ty) {
+                        let v = pops.get(OPP[i], tx, ty);
+                        pops.set(i, gx, gy, v);
+                    }
+                }
+            }
+            continue;
+        }
         for gx in -1..=nx {
             for &i in &dirs {
                 let mut tx = gx + CX[i] as isize;
