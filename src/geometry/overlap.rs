@@ -538,7 +538,7 @@ fn clip(
             }
             let ta = param(o0, o1);
             let tb = param(u0, u1);
-            let c = Crossing {
+            cr.push(Crossing {
                 i: i as u32,
                 j: j as u32,
                 ta,
@@ -547,15 +547,15 @@ fn clip(
                 entry: r1 > 0,
                 visited: false,
                 qpos: 0,
-            };
-            // Insertion into this P edge's group, ordered along the edge.
-            let mut k = cr.len();
-            cr.push(c);
-            while k > group_start && before_on_p(&c, &cr[k - 1], p, q) {
-                cr[k] = cr[k - 1];
+            });
+            // Insertion into this P edge's group, ordered along the edge (by swaps: a
+            // crossing built on the stack and copied twice stalled on store forwarding,
+            // the largest single cost of a resting pile's contacts).
+            let mut k = cr.len() - 1;
+            while k > group_start && before_on_p(&cr[k], &cr[k - 1], p, q) {
+                cr.swap(k, k - 1);
                 k -= 1;
             }
-            cr[k] = c;
         }
     }
 
