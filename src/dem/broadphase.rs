@@ -11,7 +11,7 @@ use crate::geometry::Vec2;
 
 /// Up to this many particles, [`BroadPhase::pairs`] tests every pair instead of binning:
 /// the same pairs in the same order, without building a cell list.
-const BRUTE_FORCE_MAX: usize = 12;
+const BRUTE_FORCE_MAX: usize = 24;
 
 pub use crate::geometry::Aabb;
 
@@ -63,16 +63,18 @@ impl BroadPhase {
             return;
         }
         if order.len() <= BRUTE_FORCE_MAX {
-            // A few particles (the sub-cycles' touching clusters): every pair, in the same
-            // order as the cell list gives (by the first's id, then the second's).
-            for &i in order {
-                let start = out.len();
-                for &j in order {
-                    if ids[j] > ids[i] && boxes[i].overlaps(&boxes[j]) && keep(i, j) {
+            // A few particles (the sub-cycles' touching clusters, a small pile): every
+            // pair, in the same order as the cell list gives (by the first's id, then the
+            // second's): `order` is increasing in id, so each one's partners are those
+            // after it, already in order.
+            for (k, &i) in order.iter().enumerate() {
+                let bi = boxes[i];
+                for &j in &order[k + 1..] {
+                    // (Equal ids: a box and its periodic image.)
+                    if ids[j] > ids[i] && bi.overlaps(&boxes[j]) && keep(i, j) {
                         out.push((i, j));
                     }
                 }
-                out[start..].sort_unstable_by_key(|&(_, j)| ids[j]);
             }
             return;
         }
