@@ -906,12 +906,14 @@ impl ParticleCoupling {
             .collect();
         let mut forces = vec![[0.0f64; 2]; self.markers.len()];
         let mut send: Vec<Vec<f64>> = vec![vec![0.0]; self.partners.len()];
-        // Home forces come grouped by particle (marker order): one owner lookup per particle.
-        let mut last = None;
+        // Home forces come grouped by particle (marker order): one owner and one start
+        // lookup per particle.
+        let (mut last, mut last_start) = (None, None);
         for hf in self.mdf.home_forces() {
             let owner = same_as_last(&mut last, hf.particle, |id| self.owner_of(id));
             if owner == me {
-                forces[starts[&hf.particle] + hf.index as usize] = hf.force;
+                let start = same_as_last(&mut last_start, hf.particle, |id| starts[&id]);
+                forces[start + hf.index as usize] = hf.force;
             } else {
                 send[slot(owner, &self.partners)].extend_from_slice(&[
                     hf.particle as f64,
