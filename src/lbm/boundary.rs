@@ -155,20 +155,7 @@ pub fn fill_x_sides(pops: &mut Populations, sides: &Sides, place: &SlabPlace) {
         (nx, [3usize, 6, 7], 0, &sides.right),
     ];
     for (gx, dirs, wrap_x, side) in cols {
-        if *side == Side::Wall {
-            // Resting walls (most cases): plain copies, without the per-link side match
-            // and profile coordinate (which were most of the halo fill's time).
-            for gy in -1..=ny {
-                for &i in &dirs {
-                    let t = (gx + CX[i] as isize, gy + CY[i] as isize);
-                    if (0..ny).contains(&t.1) {
-                        let v = pops.get(OPP[i], t.0, t.1);
-                        pops.set(i, gx, gy, v);
-                    }
-                }
-            }
-            continue;
-        }
+        let wall = *side == Side::Wall;
         for gy in -1..=ny {
             for &i in &dirs {
                 let v = if side.is_periodic() {
@@ -178,10 +165,16 @@ pub fn fill_x_sides(pops: &mut Populations, sides: &Sides, place: &SlabPlace) {
                     if t.1 < 0 || t.1 >= ny {
                         continue;
                     }
-                    // Crossing point along the side, as a fraction of the global height.
-                    let s =
-                        ((gy + t.1) as f64 * 0.5 + 0.5 + place.y0 as f64) / place.ny_global as f64;
-                    link_value(side, pops, i, t, s)
+                    if wall {
+                        // A resting wall (most cases) needs no profile coordinate: forming
+                        // it and matching the side for every link was most of the fill.
+                        pops.get(OPP[i], t.0, t.1)
+                    } else {
+                        // Crossing point along the side, as a fraction of the global height.
+                        let s = ((gy + t.1) as f64 * 0.5 + 0.5 + place.y0 as f64)
+                            / place.ny_global as f64;
+                        link_value(side, pops, i, t, s)
+                    }
                 };
                 pops.set(i, gx, gy, v);
             }
@@ -203,23 +196,7 @@ pub fn fill_y_sides(pops: &mut Populations, sides: &Sides, place: &SlabPlace) {
         rows.push((ny, DOWN, &sides.top));
     }
     for (gy, dirs, side) in rows {
-        if *side == Side::Wall {
-            // As in `fill_x_sides`: plain copies for a resting wall.
-            for gx in -1..=nx {
-                for &i in &dirs {
-                    let mut tx = gx + CX[i] as isize;
-                    let ty = gy + CY[i] as isize;
-                    if xper {
-                        tx = tx.rem_euclid(nx);
-                    }
-                    if (0..nx).contains(&tx) && (0..ny).contains(&ty) {
-                        let v = pops.get(OPP[i], tx, ty);
-                        pops.set(i, gx, gy, v);
-                    }
-                }
-            }
-            continue;
-        }
+        let wall = *side == Side::Wall;
         for gx in -1..=nx {
             for &i in &dirs {
                 let mut tx = gx + CX[i] as isize;
@@ -230,8 +207,13 @@ pub fn fill_y_sides(pops: &mut Populations, sides: &Sides, place: &SlabPlace) {
                 if tx < 0 || tx >= nx || ty < 0 || ty >= ny {
                     continue;
                 }
-                let s = ((2 * gx + CX[i] as isize) as f64 * 0.5 + 0.5) / nx as f64;
-                let v = link_value(side, pops, i, (tx, ty), s);
+                let v = if wall {
+                    // As in `fill_x_sides`.
+                    pops.get(OPP[i], tx, ty)
+                } else {
+                    let s = ((2 * gx + CX[i] as isize) as f64 * 0.5 + 0.5) / nx as f64;
+                    link_value(side, pops, i, (tx, ty), s)
+                };
                 pops.set(i, gx, gy, v);
             }
         }
