@@ -159,9 +159,24 @@ fn main() -> ExitCode {
     match result {
         Ok(code) => ExitCode::from(code),
         Err(e) => {
+            // One line: the chain of contexts joined.
+            let msg: Vec<String> = e.chain().map(|c| c.to_string()).collect();
+            let on_rank = e.chain().any(|c| {
+                matches!(
+                    c.downcast_ref::<polylbm::coupling::RunError>(),
+                    Some(polylbm::coupling::RunError::OnRank { .. })
+                )
+            });
+            if on_rank && world.size() > 1 {
+                // Only this rank may have failed; the others would wait for its next
+                // message for ever (a hung job holds its allocation until the wall-time
+                // limit). Files already written stay intact (atomic writes).
+                eprintln!("error: {}", msg.join(": "));
+                use std::io::Write;
+                let _ = std::io::stderr().flush();
+                world.abort(1);
+            }
             if world.rank() == 0 {
-                // One line: the chain of contexts joined.
-                let msg: Vec<String> = e.chain().map(|c| c.to_string()).collect();
                 eprintln!("error: {}", msg.join(": "));
             }
             ExitCode::FAILURE

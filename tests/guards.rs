@@ -83,3 +83,46 @@ density = 2000.0"#,
     assert!(err.contains("particles 1 and 2 overlap by"), "{err}");
     assert!(err.contains("limits.max_overlap"), "{err}");
 }
+
+#[test]
+fn an_error_on_one_rank_aborts_the_job_instead_of_hanging_it() {
+    // Regression: a particle error seen by one rank alone (here the reach check: the disk,
+    // owned by rank 1 of 2 and no ghost on rank 0, falls 12 cells in the first step under
+    // g = 1e6 m/s²) returned from that rank only; rank 0 waited for its halo for ever and,
+    // as only rank 0 printed errors, the job hung without a word. Now the failing rank
+    // prints the error with its step and rank and aborts the job.
+    let c = case("sedimentation_disk.toml");
+    let out = scratch("guard-one-rank");
+    let o = std::process::Command::new("timeout")
+        .args(["120", "mpirun", "-n", "2", "--bind-to", "none"])
+        .arg(exe())
+        .args(["run", c.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .args([
+            "--set",
+            "dem.gravity=[0.0, -1.0e6]",
+            "--set",
+            "time.end=0.01",
+        ])
+        .env("RAYON_NUM_THREADS", "1")
+        .env("POLYLBM_LOG", "warn")
+        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+        .output()
+        .expect("cannot start timeout/mpirun");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_ne!(o.status.code(), Some(124), "the job hung: {err}");
+    assert!(!o.status.success(), "{err}");
+    let line = err
+        .lines()
+        .find(|l| l.starts_with("error:"))
+        .unwrap_or_else(|| panic!("no error line: {err}"));
+    assert!(
+        line.contains("step 1 ") && line.contains("rank 1") && line.contains("out of reach"),
+        "{line}"
+    );
+    assert_eq!(
+        err.lines().filter(|l| l.starts_with("error:")).count(),
+        1,
+        "{err}"
+    );
+}

@@ -66,6 +66,21 @@ pub enum RunError {
         /// Likely cause.
         hint: String,
     },
+    /// A step's particle coupling failed on this rank, possibly on this rank alone (a
+    /// particle beyond the reach of the rows swept early, a non-finite DEM state): the
+    /// other ranks may be waiting for this one's next message, so the binary reports the
+    /// error from this rank and aborts the job (see `main`) instead of leaving them hung.
+    #[error("step {step} (t = {time:.6e} s), rank {rank}: {err}")]
+    OnRank {
+        /// Step that failed.
+        step: u64,
+        /// Simulated time (s) at the end of that step.
+        time: f64,
+        /// The rank that failed.
+        rank: usize,
+        /// What failed.
+        err: super::particles::ParticleError,
+    },
     /// More ranks than rows.
     #[error("{ranks} ranks but only {rows} lattice rows: use at most {rows} ranks")]
     TooManyRanks {
@@ -524,18 +539,26 @@ pub fn run(
             // sweep). The halo comes first, so any row can be swept.
             slab.fill_halo(world, &decomp);
             stages.fields += lap(&mut mark);
+            let on_rank = |err| RunError::OnRank {
+                step,
+                time: step as f64 * derived.dt,
+                rank: decomp.rank,
+                err,
+            };
+            // The selection's checks are made from gathered data, alike on every rank.
             pc.begin_dem(world)?;
             pc.cells_maybe_needed(&decomp, &mut maybe);
             early.clear();
             early.extend((0..decomp.ny).filter(|&y| maybe.row(y).is_empty()));
             let (mut early_done, mut early_s) = (0, 0.0);
             let mut idle = || sweep_some(&mut slab, &early, &mut early_done, &mut early_s);
-            pc.finish_dem(world, &mut idle)?;
+            pc.finish_dem(world, &mut idle).map_err(on_rank)?;
             let dem = lap(&mut mark);
             stages.dem += dem - early_s;
             stages.sweep += early_s;
             pc.cells_needed(&decomp, &mut near);
-            pc.check_within_reach(&decomp, &near, &maybe)?;
+            pc.check_within_reach(&decomp, &near, &maybe)
+                .map_err(on_rank)?;
             let (first, win) = pc.windows_mut(&decomp);
             slab.fields_into(world, &decomp, &near, first, win);
             stages.fields += lap(&mut mark);
@@ -558,11 +581,13 @@ pub fn run(
                 // The forcing's time then includes the workers' sweep.
                 slab.sweep_rows_beside(&free, || {
                     pc.force_field_into(world, &decomp, &mut force_buf, &mut || false)
-                })?;
+                })
+                .map_err(on_rank)?;
                 done = free.len();
             } else {
                 let mut idle = || sweep_some(&mut slab, &free, &mut done, &mut idle_s);
-                pc.force_field_into(world, &decomp, &mut force_buf, &mut idle)?;
+                pc.force_field_into(world, &decomp, &mut force_buf, &mut idle)
+                    .map_err(on_rank)?;
             }
             slab.force_field = Some(std::mem::take(&mut force_buf));
             slab.force_near = Some(std::mem::take(&mut near));
@@ -574,7 +599,7 @@ pub fn run(
             slab.sweep_rows(&forced);
             idle_s += t.elapsed().as_secs_f64();
             let mut idle = || sweep_some(&mut slab, &free, &mut done, &mut idle_s);
-            pc.exchange_loads(world, &mut idle)?;
+            pc.exchange_loads(world, &mut idle).map_err(on_rank)?;
             let forcing = lap(&mut mark);
             stages.forcing += forcing - idle_s;
             stages.sweep += idle_s;
