@@ -159,8 +159,16 @@ fn main() -> ExitCode {
     match result {
         Ok(code) => ExitCode::from(code),
         Err(e) => {
-            // One line: the chain of contexts joined.
-            let msg: Vec<String> = e.chain().map(|c| c.to_string()).collect();
+            // One line: the chain of contexts joined, skipping a cause whose text its
+            // parent already ends with (errors that print their source and also return
+            // it, like the HDF5 ones, said it twice).
+            let mut msg: Vec<String> = Vec::new();
+            for c in e.chain() {
+                let t = c.to_string();
+                if !msg.last().is_some_and(|m| m.ends_with(&t)) {
+                    msg.push(t);
+                }
+            }
             let on_rank = e.chain().any(|c| {
                 matches!(
                     c.downcast_ref::<polylbm::coupling::RunError>(),

@@ -126,3 +126,80 @@ fn an_error_on_one_rank_aborts_the_job_instead_of_hanging_it() {
         "{err}"
     );
 }
+
+/// A tmpfs of `kib` KiB mounted at a fresh directory, unmounted on drop; `None` where this
+/// process may not mount (not root, or in a container that forbids it).
+struct TinyFs(std::path::PathBuf);
+
+impl TinyFs {
+    fn mount(tag: &str, kib: usize) -> Option<Self> {
+        let dir = scratch(tag);
+        std::fs::create_dir_all(&dir).ok()?;
+        let ok = std::process::Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={kib}k"), "tmpfs"])
+            .arg(&dir)
+            .output()
+            .is_ok_and(|o| o.status.success());
+        ok.then(|| TinyFs(dir))
+    }
+}
+
+impl Drop for TinyFs {
+    fn drop(&mut self) {
+        let _ = std::process::Command::new("umount").arg(&self.0).output();
+    }
+}
+
+#[test]
+fn a_full_disk_on_rank_0_aborts_the_job_instead_of_hanging_it() {
+    // Regression: rank 0 alone appends to particles.csv; when the disk filled up it
+    // returned the error while rank 1 waited for it in the next step's halo exchange for
+    // ever. Needs a small filesystem: a 200 KiB tmpfs (root on Linux; this machine's CI
+    // runs as root). Where it cannot be mounted the test says so and checks nothing.
+    let Some(fs) = TinyFs::mount("guard-full-disk", 200) else {
+        eprintln!("skipped: cannot mount a tmpfs here");
+        return;
+    };
+    let c = case("sedimentation_18_polygons.toml");
+    let out = fs.0.join("o");
+    let o = std::process::Command::new("timeout")
+        .args(["120", "mpirun", "-n", "2", "--bind-to", "none"])
+        .arg(exe())
+        .args(["run", c.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .args([
+            "--set",
+            "output.fields=false",
+            "--set",
+            "checkpoint.interval=0",
+        ])
+        .args([
+            "--set",
+            "checkpoint.at_end=false",
+            "--set",
+            "output.png_interval=0",
+        ])
+        .args([
+            "--set",
+            "output.particle_interval=5e-5",
+            "--set",
+            "time.end=0.05",
+        ])
+        .env("RAYON_NUM_THREADS", "1")
+        .env("POLYLBM_LOG", "warn")
+        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+        .output()
+        .expect("cannot start timeout/mpirun");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_ne!(o.status.code(), Some(124), "the job hung: {err}");
+    assert!(!o.status.success(), "{err}");
+    let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("error:")).collect();
+    assert_eq!(lines.len(), 1, "{err}");
+    assert!(
+        lines[0].contains("rank 0")
+            && lines[0].contains("particles.csv")
+            && lines[0].matches("No space left").count() == 1,
+        "{}",
+        lines[0]
+    );
+}

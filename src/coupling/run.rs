@@ -66,10 +66,11 @@ pub enum RunError {
         /// Likely cause.
         hint: String,
     },
-    /// A step's particle coupling failed on this rank, possibly on this rank alone (a
-    /// particle beyond the reach of the rows swept early, a non-finite DEM state): the
-    /// other ranks may be waiting for this one's next message, so the binary reports the
-    /// error from this rank and aborts the job (see `main`) instead of leaving them hung.
+    /// A step failed on this rank, possibly on this rank alone (a particle beyond the reach
+    /// of the rows swept early, a non-finite DEM state, rank 0 unable to append to
+    /// `particles.csv`): the other ranks may be waiting for this one's next message, so
+    /// the binary reports the error from this rank and aborts the job (see `main`)
+    /// instead of leaving them hung.
     #[error("step {step} (t = {time:.6e} s), rank {rank}: {err}")]
     OnRank {
         /// Step that failed.
@@ -79,7 +80,7 @@ pub enum RunError {
         /// The rank that failed.
         rank: usize,
         /// What failed.
-        err: super::particles::ParticleError,
+        err: Box<RunError>,
     },
     /// More ranks than rows.
     #[error("{ranks} ranks but only {rows} lattice rows: use at most {rows} ranks")]
@@ -89,6 +90,16 @@ pub enum RunError {
         /// Rows.
         rows: usize,
     },
+}
+
+/// `err` of `step` on `rank` as [`RunError::OnRank`].
+fn on_rank(step: u64, dt: f64, rank: usize, err: RunError) -> RunError {
+    RunError::OnRank {
+        step,
+        time: step as f64 * dt,
+        rank,
+        err: Box::new(err),
+    }
 }
 
 /// Where to restart from.
@@ -539,11 +550,8 @@ pub fn run(
             // sweep). The halo comes first, so any row can be swept.
             slab.fill_halo(world, &decomp);
             stages.fields += lap(&mut mark);
-            let on_rank = |err| RunError::OnRank {
-                step,
-                time: step as f64 * derived.dt,
-                rank: decomp.rank,
-                err,
+            let on_rank = |e: super::particles::ParticleError| {
+                on_rank(step, derived.dt, decomp.rank, e.into())
             };
             // The selection's checks are made from gathered data, alike on every rank.
             pc.begin_dem(world)?;
@@ -620,7 +628,9 @@ pub fn run(
         let last = step == derived.steps;
         if let Some(pc) = &particles {
             if last || step % particle_every == 0 {
-                append_rows(&mut csv, pc, step)?;
+                // Rank 0 alone writes: its failure must not leave the others waiting.
+                append_rows(&mut csv, pc, step)
+                    .map_err(|e| on_rank(step, derived.dt, decomp.rank, e))?;
             }
         }
         if step % case.limits.check_every == 0 || last {
