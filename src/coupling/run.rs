@@ -702,7 +702,9 @@ pub fn run(
             png(&mut slab, &mut fields, &particles, step);
         }
         if case.output.fields && (last || derived.output_every.is_some_and(|k| step % k == 0)) {
-            write(&mut output, &mut slab, &mut fields, &particles, step)?;
+            // Parallel HDF5, but the XDMF index is rank 0's alone (see `RunError::OnRank`).
+            write(&mut output, &mut slab, &mut fields, &particles, step)
+                .map_err(|e| on_rank(step, derived.dt, rank, e.into()))?;
         }
         // One reduction per step decides, on every rank alike, whether a signal arrived and
         // whether the wall-clock checkpoint is due.
@@ -741,7 +743,7 @@ pub fn run(
             });
         }
         if !last && (flags[1] != 0.0 || ck_every.is_some_and(|k| step % k == 0)) {
-            checkpoint(&slab, &particles, step)?;
+            checkpoint(&slab, &particles, step).map_err(|e| on_rank(step, derived.dt, rank, e))?;
             last_ck_wall = Instant::now();
         }
         progress.update(step, step - start, step as f64 * derived.dt);
@@ -749,7 +751,8 @@ pub fn run(
     }
     progress.finish();
     if case.checkpoint.at_end && derived.steps > start {
-        checkpoint(&slab, &particles, derived.steps)?;
+        checkpoint(&slab, &particles, derived.steps)
+            .map_err(|e| on_rank(derived.steps, derived.dt, rank, e))?;
     }
     let (wall, mlups, drift, stage_seconds) = summary(&slab, derived.steps, true, None, &stages)?;
     Ok(RunReport {
