@@ -129,22 +129,35 @@ impl FluidSlab {
         self.sweep(Some(rows));
     }
 
-    /// [`sweep_rows`](Self::sweep_rows) of `rows` on the thread pool while `work()` runs on
-    /// the calling thread; returns what `work` returns once both are done. `work` must not
-    /// touch this slab (the borrow rules see to it) and may make MPI calls (the pool
-    /// threads make none: MPI is initialised with funnelled threading). The same bits as
-    /// sweeping before or after `work`.
-    pub fn sweep_rows_beside<R>(&mut self, rows: &[usize], work: impl FnOnce() -> R) -> R {
+    /// [`sweep_rows`](Self::sweep_rows) of `rows` on one pool thread while `work()` runs on
+    /// the calling thread; returns what `work` returns and the seconds that thread spent
+    /// sweeping, once both are done. `work` must not touch this slab (the borrow rules see
+    /// to it) and may make MPI calls (the pool threads make none: MPI is initialised with
+    /// funnelled threading). The rows go in groups of a few, each swept on the thread
+    /// that runs it, so the pool thread sweeps them one after the other at a rate the
+    /// caller can measure and size the next step's share by. The same bits as sweeping
+    /// before or after `work`.
+    pub fn sweep_rows_beside<R>(&mut self, rows: &[usize], work: impl FnOnce() -> R) -> (R, f64) {
         debug_assert!(
             self.halo_fresh,
             "fill_halo() must precede sweep_rows_beside()"
         );
         let forcing = forcing_of(&self.force_field, self.force_near.as_ref(), self.body_force);
         let (pops, op) = (&mut self.pops, self.op);
-        rayon::in_place_scope(|s| {
-            s.spawn(move |_| op.sweep(pops, forcing, Some(rows)));
+        let mut spent = 0.0;
+        let out = rayon::in_place_scope(|s| {
+            let spent = &mut spent;
+            s.spawn(move |_| {
+                let t = std::time::Instant::now();
+                // Fewer rows than a sweep task's minimum: each call runs on this thread.
+                for group in rows.chunks(4) {
+                    op.sweep(pops, forcing, Some(group));
+                }
+                *spent = t.elapsed().as_secs_f64();
+            });
             work()
-        })
+        });
+        (out, spent)
     }
 
     /// End a step swept with [`sweep_rows`](Self::sweep_rows): swap the lattices.

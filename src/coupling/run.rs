@@ -506,6 +506,8 @@ pub fn run(
     let (mut free, mut forced): (Vec<usize>, Vec<usize>) = (Vec::new(), Vec::new());
     let (mut early, mut swept): (Vec<usize>, Vec<bool>) = (Vec::new(), Vec::new());
     let mut maybe = RowSpans::default();
+    // Free rows the pool sweeps beside the forcing (with more than one thread).
+    let mut beside_rows = usize::MAX;
     let mut force_buf: (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
     let rebalance_due = |step: u64| {
         size > 1 && case.balance.every > 0 && (step == start || step % case.balance.every == 0)
@@ -586,12 +588,26 @@ pub fn run(
             }
             let (mut done, mut idle_s) = (0, 0.0);
             if rayon::current_num_threads() > 1 {
-                // The forcing's time then includes the workers' sweep.
-                slab.sweep_rows_beside(&free, || {
-                    pc.force_field_into(world, &decomp, &mut force_buf, &mut || false)
-                })
-                .map_err(on_rank)?;
-                done = free.len();
+                // One pool thread sweeps free rows while this one does the forcing, as
+                // many as it got through in the last step's forcing time; the rest of the
+                // free rows, and the forced ones, are swept by all threads after it.
+                // (Handing it all the free rows left this thread idle for most of them:
+                // 0.41–0.65 ms for the sweep beside a 0.18–0.29 ms forcing, 200 × 800.)
+                // Timing decides only the grouping of the rows: the same bits.
+                done = beside_rows.min(free.len());
+                let t = Instant::now();
+                let mut work_s = 0.0;
+                let (r, sweep_s) = slab.sweep_rows_beside(&free[..done], || {
+                    let r = pc.force_field_into(world, &decomp, &mut force_buf, &mut || false);
+                    work_s = t.elapsed().as_secs_f64();
+                    r
+                });
+                r.map_err(on_rank)?;
+                beside_rows = if done > 0 && sweep_s > 0.0 {
+                    ((done as f64 / sweep_s * work_s * 0.9) as usize).min(free.len())
+                } else {
+                    free.len() / 2
+                };
             } else {
                 let mut idle = || sweep_some(&mut slab, &free, &mut done, &mut idle_s);
                 pc.force_field_into(world, &decomp, &mut force_buf, &mut idle)
