@@ -126,9 +126,10 @@ fn eighteen_polygons_shortened_is_bit_identical_on_1_2_3_ranks() {
 
 #[test]
 fn eighteen_polygons_with_worker_threads_sweeping_beside_the_forcing_are_bit_identical() {
-    // With more than one thread per rank the force-free rows are swept on the worker
-    // threads while the main thread does the forcing (`FluidSlab::sweep_rows_beside`):
-    // 1 rank × 2 threads and 2 ranks × 2 threads against 1 rank × 1 thread.
+    // With more than one thread per rank force-free rows are swept on a worker thread
+    // while the main thread does the DEM and then the forcing, as many as the worker got
+    // through in the last step's time of each (`FluidSlab::sweep_rows_beside`), the rest
+    // after: 1 rank × 2 threads and 2 ranks × 2 threads against 1 rank × 1 thread.
     let sets = SHORT_18;
     let case = case("sedimentation_18_polygons.toml");
     let one = run("p18t", &case, &sets, 1);

@@ -508,6 +508,8 @@ pub fn run(
     let mut maybe = RowSpans::default();
     // Free rows the pool sweeps beside the forcing (with more than one thread).
     let mut beside_rows = usize::MAX;
+    // Rows out of every particle's reach the pool sweeps beside the DEM (likewise).
+    let mut beside_dem = 0;
     let mut force_buf: (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
     let rebalance_due = |step: u64| {
         size > 1 && case.balance.every > 0 && (step == start || step % case.balance.every == 0)
@@ -561,8 +563,30 @@ pub fn run(
             early.clear();
             early.extend((0..decomp.ny).filter(|&y| maybe.row(y).is_empty()));
             let (mut early_done, mut early_s) = (0, 0.0);
-            let mut idle = || sweep_some(&mut slab, &early, &mut early_done, &mut early_s);
-            pc.finish_dem(world, &mut idle).map_err(on_rank)?;
+            if rayon::current_num_threads() > 1 {
+                // A pool thread sweeps rows out of every particle's reach while this one
+                // does the DEM (as many as it got through in the last step's DEM time, as
+                // beside the forcing below): a resting pile's sub-cycles take several
+                // times a sweep. The same bits in any grouping.
+                early_done = beside_dem.min(early.len());
+                let t = Instant::now();
+                let mut work_s = 0.0;
+                let (r, sweep_s) = slab.sweep_rows_beside(&early[..early_done], || {
+                    let r = pc.finish_dem(world, &mut || false);
+                    work_s = t.elapsed().as_secs_f64();
+                    r
+                });
+                r.map_err(on_rank)?;
+                early_s = t.elapsed().as_secs_f64() - work_s;
+                beside_dem = if early_done > 0 && sweep_s > 0.0 {
+                    ((early_done as f64 / sweep_s * work_s * 0.9) as usize).min(early.len())
+                } else {
+                    early.len() / 2
+                };
+            } else {
+                let mut idle = || sweep_some(&mut slab, &early, &mut early_done, &mut early_s);
+                pc.finish_dem(world, &mut idle).map_err(on_rank)?;
+            }
             let dem = lap(&mut mark);
             stages.dem += dem - early_s;
             stages.sweep += early_s;
