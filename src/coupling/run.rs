@@ -510,6 +510,9 @@ pub fn run(
     let mut beside_rows = usize::MAX;
     // Rows out of every particle's reach the pool sweeps beside the DEM (likewise).
     let mut beside_dem = 0;
+    let mut last_dem_s = 0.0;
+    // The DEM of a step takes at least this long (s) before rows are swept beside it.
+    const BESIDE_DEM_MIN_S: f64 = 1e-4;
     let mut force_buf: (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
     let rebalance_due = |step: u64| {
         size > 1 && case.balance.every > 0 && (step == start || step % case.balance.every == 0)
@@ -563,11 +566,12 @@ pub fn run(
             early.clear();
             early.extend((0..decomp.ny).filter(|&y| maybe.row(y).is_empty()));
             let (mut early_done, mut early_s) = (0, 0.0);
-            if rayon::current_num_threads() > 1 {
+            if rayon::current_num_threads() > 1 && last_dem_s > BESIDE_DEM_MIN_S {
                 // A pool thread sweeps rows out of every particle's reach while this one
                 // does the DEM (as many as it got through in the last step's DEM time, as
                 // beside the forcing below): a resting pile's sub-cycles take several
-                // times a sweep. The same bits in any grouping.
+                // times a sweep. Not for a DEM step shorter than handing the rows over
+                // costs (particles far apart). The same bits in any grouping.
                 early_done = beside_dem.min(early.len());
                 let t = Instant::now();
                 let mut work_s = 0.0;
@@ -578,14 +582,17 @@ pub fn run(
                 });
                 r.map_err(on_rank)?;
                 early_s = t.elapsed().as_secs_f64() - work_s;
+                last_dem_s = work_s;
                 beside_dem = if early_done > 0 && sweep_s > 0.0 {
                     ((early_done as f64 / sweep_s * work_s * 0.9) as usize).min(early.len())
                 } else {
                     early.len() / 2
                 };
             } else {
+                let t = Instant::now();
                 let mut idle = || sweep_some(&mut slab, &early, &mut early_done, &mut early_s);
                 pc.finish_dem(world, &mut idle).map_err(on_rank)?;
+                last_dem_s = t.elapsed().as_secs_f64() - early_s;
             }
             let dem = lap(&mut mark);
             stages.dem += dem - early_s;
