@@ -91,39 +91,14 @@ fn an_error_on_one_rank_aborts_the_job_instead_of_hanging_it() {
     // g = 1e6 m/s²) returned from that rank only; rank 0 waited for its halo for ever and,
     // as only rank 0 printed errors, the job hung without a word. Now the failing rank
     // prints the error with its step and rank and aborts the job.
-    let c = case("sedimentation_disk.toml");
-    let out = scratch("guard-one-rank");
-    let o = std::process::Command::new("timeout")
-        .args(["120", "mpirun", "-n", "2", "--bind-to", "none"])
-        .arg(exe())
-        .args(["run", c.to_str().unwrap(), "--out", out.to_str().unwrap()])
-        .args([
-            "--set",
-            "dem.gravity=[0.0, -1.0e6]",
-            "--set",
-            "time.end=0.01",
-        ])
-        .env("RAYON_NUM_THREADS", "1")
-        .env("POLYLBM_LOG", "warn")
-        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
-        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
-        .output()
-        .expect("cannot start timeout/mpirun");
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_ne!(o.status.code(), Some(124), "the job hung: {err}");
-    assert!(!o.status.success(), "{err}");
-    let line = err
-        .lines()
-        .find(|l| l.starts_with("error:"))
-        .unwrap_or_else(|| panic!("no error line: {err}"));
+    let line = failing_two_rank_run(
+        "sedimentation_disk.toml",
+        &scratch("guard-one-rank"),
+        &["dem.gravity=[0.0, -1.0e6]", "time.end=0.01"],
+    );
     assert!(
         line.contains("step 1 ") && line.contains("rank 1") && line.contains("out of reach"),
         "{line}"
-    );
-    assert_eq!(
-        err.lines().filter(|l| l.starts_with("error:")).count(),
-        1,
-        "{err}"
     );
 }
 
@@ -160,30 +135,38 @@ fn a_full_disk_on_rank_0_aborts_the_job_instead_of_hanging_it() {
         eprintln!("skipped: cannot mount a tmpfs here");
         return;
     };
-    let c = case("sedimentation_18_polygons.toml");
-    let out = fs.0.join("o");
-    let o = std::process::Command::new("timeout")
-        .args(["120", "mpirun", "-n", "2", "--bind-to", "none"])
-        .arg(exe())
-        .args(["run", c.to_str().unwrap(), "--out", out.to_str().unwrap()])
-        .args([
-            "--set",
+    let line = failing_two_rank_run(
+        "sedimentation_18_polygons.toml",
+        &fs.0.join("o"),
+        &[
             "output.fields=false",
-            "--set",
             "checkpoint.interval=0",
-        ])
-        .args([
-            "--set",
             "checkpoint.at_end=false",
-            "--set",
             "output.png_interval=0",
-        ])
-        .args([
-            "--set",
             "output.particle_interval=5e-5",
-            "--set",
             "time.end=0.05",
-        ])
+        ],
+    );
+    assert!(
+        line.contains("rank 0")
+            && line.contains("particles.csv")
+            && line.matches("No space left").count() == 1,
+        "{line}"
+    );
+}
+
+/// `polylbm run CASE --out OUT --set S…` on 2 ranks × 1 thread under `timeout 120`; the
+/// job must fail without hanging (exit 124 is `timeout`'s). Returns the one `error:` line.
+fn failing_two_rank_run(case_name: &str, out: &std::path::Path, sets: &[&str]) -> String {
+    let c = case(case_name);
+    let mut cmd = std::process::Command::new("timeout");
+    cmd.args(["120", "mpirun", "-n", "2", "--bind-to", "none"])
+        .arg(exe())
+        .args(["run", c.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    for s in sets {
+        cmd.args(["--set", s]);
+    }
+    let o = cmd
         .env("RAYON_NUM_THREADS", "1")
         .env("POLYLBM_LOG", "warn")
         .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
@@ -195,11 +178,5 @@ fn a_full_disk_on_rank_0_aborts_the_job_instead_of_hanging_it() {
     assert!(!o.status.success(), "{err}");
     let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("error:")).collect();
     assert_eq!(lines.len(), 1, "{err}");
-    assert!(
-        lines[0].contains("rank 0")
-            && lines[0].contains("particles.csv")
-            && lines[0].matches("No space left").count() == 1,
-        "{}",
-        lines[0]
-    );
+    lines[0].to_string()
 }
