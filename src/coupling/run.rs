@@ -92,6 +92,17 @@ pub enum RunError {
     },
 }
 
+/// How many of `available` rows a pool thread should sweep beside the next step's work of
+/// the same kind: it swept `rows` in `sweep_s` s beside `work_s` s of work this step, so
+/// as many as it sweeps in `work_s`, less 10 % (half of them when nothing was measured).
+fn beside_share(rows: usize, sweep_s: f64, work_s: f64, available: usize) -> usize {
+    if rows > 0 && sweep_s > 0.0 {
+        ((rows as f64 / sweep_s * work_s * 0.9) as usize).min(available)
+    } else {
+        available / 2
+    }
+}
+
 /// `err` of `step` on `rank` as [`RunError::OnRank`].
 fn on_rank(step: u64, dt: f64, rank: usize, err: RunError) -> RunError {
     RunError::OnRank {
@@ -557,7 +568,7 @@ pub fn run(
             // sweep). The halo comes first, so any row can be swept.
             slab.fill_halo(world, &decomp);
             stages.fields += lap(&mut mark);
-            let on_rank = |e: super::particles::ParticleError| {
+            let local = |e: super::particles::ParticleError| {
                 on_rank(step, derived.dt, decomp.rank, e.into())
             };
             // The selection's checks are made from gathered data, alike on every rank.
@@ -580,18 +591,14 @@ pub fn run(
                     work_s = t.elapsed().as_secs_f64();
                     r
                 });
-                r.map_err(on_rank)?;
+                r.map_err(local)?;
                 early_s = t.elapsed().as_secs_f64() - work_s;
                 last_dem_s = work_s;
-                beside_dem = if early_done > 0 && sweep_s > 0.0 {
-                    ((early_done as f64 / sweep_s * work_s * 0.9) as usize).min(early.len())
-                } else {
-                    early.len() / 2
-                };
+                beside_dem = beside_share(early_done, sweep_s, work_s, early.len());
             } else {
                 let t = Instant::now();
                 let mut idle = || sweep_some(&mut slab, &early, &mut early_done, &mut early_s);
-                pc.finish_dem(world, &mut idle).map_err(on_rank)?;
+                pc.finish_dem(world, &mut idle).map_err(local)?;
                 last_dem_s = t.elapsed().as_secs_f64() - early_s;
             }
             let dem = lap(&mut mark);
@@ -599,7 +606,7 @@ pub fn run(
             stages.sweep += early_s;
             pc.cells_needed(&decomp, &mut near);
             pc.check_within_reach(&decomp, &near, &maybe)
-                .map_err(on_rank)?;
+                .map_err(local)?;
             let (first, win) = pc.windows_mut(&decomp);
             slab.fields_into(world, &decomp, &near, first, win);
             stages.fields += lap(&mut mark);
@@ -633,16 +640,12 @@ pub fn run(
                     work_s = t.elapsed().as_secs_f64();
                     r
                 });
-                r.map_err(on_rank)?;
-                beside_rows = if done > 0 && sweep_s > 0.0 {
-                    ((done as f64 / sweep_s * work_s * 0.9) as usize).min(free.len())
-                } else {
-                    free.len() / 2
-                };
+                r.map_err(local)?;
+                beside_rows = beside_share(done, sweep_s, work_s, free.len());
             } else {
                 let mut idle = || sweep_some(&mut slab, &free, &mut done, &mut idle_s);
                 pc.force_field_into(world, &decomp, &mut force_buf, &mut idle)
-                    .map_err(on_rank)?;
+                    .map_err(local)?;
             }
             slab.force_field = Some(std::mem::take(&mut force_buf));
             slab.force_near = Some(std::mem::take(&mut near));
@@ -654,7 +657,7 @@ pub fn run(
             slab.sweep_rows(&forced);
             idle_s += t.elapsed().as_secs_f64();
             let mut idle = || sweep_some(&mut slab, &free, &mut done, &mut idle_s);
-            pc.exchange_loads(world, &mut idle).map_err(on_rank)?;
+            pc.exchange_loads(world, &mut idle).map_err(local)?;
             let forcing = lap(&mut mark);
             stages.forcing += forcing - idle_s;
             stages.sweep += idle_s;
