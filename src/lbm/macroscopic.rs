@@ -118,23 +118,48 @@ fn row_span(
         let o = (o as isize + 1 - CX[q] as isize) as usize;
         &planes[q][o + x0..o + x1]
     });
-    for x in x0..x1 {
-        let k = x - x0;
-        let (mut rho, mut jx, mut jy) = (0.0, 0.0, 0.0);
-        for q in 0..Q {
-            let v = src[q][k];
-            rho += v;
-            jx += v * CX[q] as f64;
-            jy += v * CY[q] as f64;
+    let (r, ux, uy) = (&mut r[x0..x1], &mut ux[x0..x1], &mut uy[x0..x1]);
+    match field {
+        Some((ffx, ffy)) => {
+            let (a, b) = (y * nx + x0, y * nx + x1);
+            span_moments::<true>(src, g, &ffx[a..b], &ffy[a..b], r, ux, uy);
         }
-        let (mut fx, mut fy) = (g[0], g[1]);
-        if let Some((ffx, ffy)) = field {
-            fx += ffx[y * nx + x];
-            fy += ffy[y * nx + x];
-        }
-        r[x] = rho;
-        ux[x] = (jx + 0.5 * fx) / rho;
-        uy[x] = (jy + 0.5 * fy) / rho;
+        None => span_moments::<false>(src, g, &[], &[], r, ux, uy),
+    }
+}
+
+/// ρ, u of one span: `s[q][k]` the pulled populations of its cell k, `g` the uniform force
+/// plus (`FIELD`) `fx[k]`, `fy[k]`; u = (Σ f c + F/2)/ρ. Σ f_i, Σ f_i c_ix and Σ f_i c_iy
+/// are written out without the zero terms (a loop over c_i multiplied and added zeros the
+/// compiler must keep: half the pass's arithmetic) — the same sums in the same order, so
+/// the same bits for non-zero populations. The slices are separate arguments of equal
+/// length, not inlined, so the loop vectorises (as [`crate::lbm::stream`]'s row kernel).
+#[inline(never)]
+fn span_moments<const FIELD: bool>(
+    s: [&[f64]; Q],
+    g: [f64; 2],
+    fx: &[f64],
+    fy: &[f64],
+    r: &mut [f64],
+    ux: &mut [f64],
+    uy: &mut [f64],
+) {
+    let n = r.len();
+    let [s0, s1, s2, s3, s4, s5, s6, s7, s8] = s.map(|s| &s[..n]);
+    let (ux, uy) = (&mut ux[..n], &mut uy[..n]);
+    let (fx, fy) = if FIELD { (&fx[..n], &fy[..n]) } else { (fx, fy) };
+    for k in 0..n {
+        let rho = s0[k] + s1[k] + s2[k] + s3[k] + s4[k] + s5[k] + s6[k] + s7[k] + s8[k];
+        let jx = s1[k] - s3[k] + s5[k] - s6[k] - s7[k] + s8[k];
+        let jy = s2[k] - s4[k] + s5[k] + s6[k] - s7[k] - s8[k];
+        let (gx, gy) = if FIELD {
+            (g[0] + fx[k], g[1] + fy[k])
+        } else {
+            (g[0], g[1])
+        };
+        r[k] = rho;
+        ux[k] = (jx + 0.5 * gx) / rho;
+        uy[k] = (jy + 0.5 * gy) / rho;
     }
 }
 
