@@ -28,6 +28,26 @@ impl Operator {
             Operator::Trt(op) => lbm::stream_collide_rows(pops, op, forcing, rows),
         }
     }
+
+    /// [`sweep`](Self::sweep) with a force field the sweep zeroes where it used it
+    /// ([`lbm::stream_collide_rows_clearing`]).
+    fn sweep_clearing(
+        self,
+        pops: &mut Populations,
+        uniform: [f64; 2],
+        field: (&mut [f64], &mut [f64]),
+        near: &RowSpans,
+        rows: Option<&[usize]>,
+    ) {
+        match self {
+            Operator::Bgk(op) => {
+                lbm::stream_collide_rows_clearing(pops, op, uniform, field, near, rows)
+            }
+            Operator::Trt(op) => {
+                lbm::stream_collide_rows_clearing(pops, op, uniform, field, near, rows)
+            }
+        }
+    }
 }
 
 /// The fluid state of this rank's slab and how to advance it.
@@ -46,6 +66,10 @@ pub struct FluidSlab {
     pub force_field: Option<(Vec<f64>, Vec<f64>)>,
     /// Where `force_field` may be non-zero (`None`: anywhere); the sweep applies it there only.
     pub force_near: Option<RowSpans>,
+    /// Whether the sweep zeroes `force_field` within `force_near` once it used it (the
+    /// field is then all zero after every row was swept; see
+    /// [`lbm::stream_collide_rows_clearing`]).
+    pub clear_force: bool,
     halo: HaloExchange,
     halo_fresh: bool,
     /// Steps completed (drives time-dependent boundaries such as ramped inlets).
@@ -77,6 +101,7 @@ impl FluidSlab {
             body_force: derived.body_force,
             force_field: None,
             force_near: None,
+            clear_force: false,
             halo: HaloExchange::default(),
             halo_fresh: false,
             step_count: 0,
@@ -116,6 +141,15 @@ impl FluidSlab {
 
     /// The stream–collide sweep of `rows` (all with `None`) with the forcing as set now.
     fn sweep(&mut self, rows: Option<&[usize]>) {
+        if let (true, Some((fx, fy)), Some(near)) = (
+            self.clear_force,
+            self.force_field.as_mut(),
+            self.force_near.as_ref(),
+        ) {
+            let (op, g) = (self.op, self.body_force);
+            op.sweep_clearing(&mut self.pops, g, (fx, fy), near, rows);
+            return;
+        }
         let forcing = forcing_of(&self.force_field, self.force_near.as_ref(), self.body_force);
         self.op.sweep(&mut self.pops, forcing, rows);
     }

@@ -708,8 +708,10 @@ impl ParticleCoupling {
     /// [`exchange_loads`](Self::exchange_loads), which must follow before the next step
     /// (the rows with force may be swept in between: the loads read neither the
     /// populations nor `out`). `out` holds the buffers of the forcing itself, lent to the
-    /// caller until the next call, which takes them back (pass them back unchanged: only
-    /// the cells the forcing spread to are cleared then, not the whole slab). Only the IBM
+    /// caller until the next call, which takes them back: pass them back unchanged (only
+    /// the cells the forcing spread to are cleared then, not the whole slab), or zeroed
+    /// everywhere with `zeroed` (as the sweep leaves them,
+    /// [`super::fluid::FluidSlab::clear_force`]: then nothing is cleared). Only the IBM
     /// partner ranks take part (see `ibm_partners`); while waiting
     /// for them, `idle()` does other work (returning false when there is none left).
     /// Collective among the partners.
@@ -718,9 +720,13 @@ impl ParticleCoupling {
         world: &SimpleCommunicator,
         decomp: &Decomposition,
         out: &mut (Vec<f64>, Vec<f64>),
+        zeroed: bool,
         idle: &mut dyn FnMut() -> bool,
     ) -> Result<(), ParticleError> {
-        self.mdf.restore_force_field(std::mem::take(out));
+        match zeroed {
+            true => self.mdf.restore_zeroed_force_field(std::mem::take(out)),
+            false => self.mdf.restore_force_field(std::mem::take(out)),
+        }
         self.rebuild_markers()?;
         let nx = self.grid.nx;
         let halo = self.halo;

@@ -524,7 +524,11 @@ pub fn run(
     let mut last_dem_s = 0.0;
     // The DEM of a step takes at least this long (s) before rows are swept beside it.
     const BESIDE_DEM_MIN_S: f64 = 1e-4;
+    // The force field's buffers between the forcing and the sweep, which zeroes them where
+    // it used them (so the forcing need not clear them: `force_zeroed`).
     let mut force_buf: (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
+    let mut force_zeroed = false;
+    slab.clear_force = true;
     let rebalance_due = |step: u64| {
         size > 1 && case.balance.every > 0 && (step == start || step % case.balance.every == 0)
     };
@@ -636,7 +640,13 @@ pub fn run(
                 let t = Instant::now();
                 let mut work_s = 0.0;
                 let (r, sweep_s) = slab.sweep_rows_beside(&free[..done], || {
-                    let r = pc.force_field_into(world, &decomp, &mut force_buf, &mut || false);
+                    let r = pc.force_field_into(
+                        world,
+                        &decomp,
+                        &mut force_buf,
+                        force_zeroed,
+                        &mut || false,
+                    );
                     work_s = t.elapsed().as_secs_f64();
                     r
                 });
@@ -644,7 +654,7 @@ pub fn run(
                 beside_rows = beside_share(done, sweep_s, work_s, free.len());
             } else {
                 let mut idle = || sweep_some(&mut slab, &free, &mut done, &mut idle_s);
-                pc.force_field_into(world, &decomp, &mut force_buf, &mut idle)
+                pc.force_field_into(world, &decomp, &mut force_buf, force_zeroed, &mut idle)
                     .map_err(local)?;
             }
             slab.force_field = Some(std::mem::take(&mut force_buf));
@@ -670,7 +680,9 @@ pub fn run(
         // Outputs and guards see u* (the IBM force of the next step is not known yet). The
         // force buffers go back to the forcing, the spans are kept (no allocation per step).
         if let Some(f) = slab.force_field.take() {
+            // Every row was swept: the sweep zeroed the field where it was non-zero.
             force_buf = f;
+            force_zeroed = true;
         }
         if let Some(s) = slab.force_near.take() {
             near = s;

@@ -760,6 +760,9 @@ pub struct MultiDirectForcing {
     limit_gain: bool,
     /// Whether Δu may be non-zero somewhere (else `begin` need not clear it).
     correction_dirty: bool,
+    /// Whether the force field came back all zero
+    /// ([`restore_zeroed_force_field`](Self::restore_zeroed_force_field)).
+    force_zeroed: bool,
     /// Per active marker: 1 / max(1, g_b), g_b = Σ_b' s_b' h Σ_x D(x − X_b) D(x − X_b')
     /// (1 for every marker unless the gain limit is on).
     gain: Vec<f64>,
@@ -859,14 +862,31 @@ impl MultiDirectForcing {
             let w0 = own_w.start * nx;
             let dirty = self.correction_dirty;
             let (fx, fy, dux, duy) = (&mut self.fx, &mut self.fy, &mut self.dux, &mut self.duy);
-            self.plan.for_entry_cells(|c| {
-                fx[c] = 0.0;
-                fy[c] = 0.0;
-                if dirty {
+            match (self.force_zeroed, dirty) {
+                (true, false) => {
+                    debug_assert!(
+                        {
+                            let mut zero = true;
+                            self.plan
+                                .for_entry_cells(|c| zero &= fx[c] == 0.0 && fy[c] == 0.0);
+                            zero
+                        },
+                        "restore_zeroed_force_field: the field was not zero"
+                    );
+                }
+                (true, true) => self.plan.for_entry_cells(|c| {
                     dux[w0 + c] = 0.0;
                     duy[w0 + c] = 0.0;
-                }
-            });
+                }),
+                (false, _) => self.plan.for_entry_cells(|c| {
+                    fx[c] = 0.0;
+                    fy[c] = 0.0;
+                    if dirty {
+                        dux[w0 + c] = 0.0;
+                        duy[w0 + c] = 0.0;
+                    }
+                }),
+            }
             if dirty {
                 for k in (0..slab.window.ny).filter(|k| !own_w.contains(k)) {
                     self.dux[k * nx..(k + 1) * nx].fill(0.0);
@@ -886,6 +906,7 @@ impl MultiDirectForcing {
         }
         // The arrays are now zero with the slab's shape, whatever fails below.
         self.correction_dirty = false;
+        self.force_zeroed = false;
         self.begun = false;
         self.last_slab = Some(slab);
         self.plan.rebuild(slab, kernel, markers)?;
@@ -1130,6 +1151,16 @@ impl MultiDirectForcing {
         }
         self.fx = fx;
         self.fy = fy;
+        self.force_zeroed = false;
+    }
+
+    /// [`restore_force_field`](Self::restore_force_field) of buffers that the caller
+    /// zeroed everywhere (e.g. the fluid sweep, which clears the field where it used it:
+    /// [`crate::lbm::stream_collide_rows_clearing`]), so the next [`begin`](Self::begin)
+    /// need not clear them. Checked at the last plan's cells in debug builds.
+    pub fn restore_zeroed_force_field(&mut self, field: (Vec<f64>, Vec<f64>)) {
+        self.restore_force_field(field);
+        self.force_zeroed = true;
     }
 
     /// The velocity correction Δu on the window (row-major `window.ny × nx`).

@@ -147,7 +147,11 @@ fn span_moments<const FIELD: bool>(
     let n = r.len();
     let [s0, s1, s2, s3, s4, s5, s6, s7, s8] = s.map(|s| &s[..n]);
     let (ux, uy) = (&mut ux[..n], &mut uy[..n]);
-    let (fx, fy) = if FIELD { (&fx[..n], &fy[..n]) } else { (fx, fy) };
+    let (fx, fy) = if FIELD {
+        (&fx[..n], &fy[..n])
+    } else {
+        (fx, fy)
+    };
     for k in 0..n {
         let rho = s0[k] + s1[k] + s2[k] + s3[k] + s4[k] + s5[k] + s6[k] + s7[k] + s8[k];
         let jx = s1[k] - s3[k] + s5[k] - s6[k] - s7[k] + s8[k];

@@ -85,17 +85,81 @@ pub fn stream_collide_rows<C: Collision>(
             if let Some(s) = near {
                 assert_eq!(s.ny(), pops.ny(), "force field spans: row count mismatch");
             }
-            let uniform_forced = uniform != [0.0, 0.0];
-            match uniform_forced {
-                true => sweep::<C, true>(pops, op, uniform, Some((fx, fy, near)), rows),
-                false => sweep::<C, false>(pops, op, uniform, Some((fx, fy, near)), rows),
-            }
+            let field = FieldPtrs {
+                fx: fx.as_ptr() as *mut f64,
+                fy: fy.as_ptr() as *mut f64,
+                near,
+                clear: false,
+            };
+            sweep_field(pops, op, uniform, field, rows);
         }
     }
 }
 
-/// The field of [`Forcing::Field`]: (fx, fy, where it may be non-zero).
-type FieldRef<'a> = Option<(&'a [f64], &'a [f64], Option<&'a RowSpans>)>;
+/// [`stream_collide_rows`] with the force field `fx`, `fy` (plus the uniform force
+/// `uniform`) applied within `near`, and zeroed there once used: the sweep clears each
+/// row's spans right after its kernel read them, while they are in cache. The IBM writes
+/// its next field into zeroed buffers; clearing them at its next step instead, long after
+/// the sweep, missed the cache for most of those cells (≈ 0.02 ms per step for the 18
+/// polygons' 4 700 stencil cells, measured). Cells outside `near` must be zero already
+/// (they are not read). The same bits as [`stream_collide_rows`] with [`Forcing::Field`].
+pub fn stream_collide_rows_clearing<C: Collision>(
+    pops: &mut Populations,
+    op: C,
+    uniform: [f64; 2],
+    (fx, fy): (&mut [f64], &mut [f64]),
+    near: &RowSpans,
+    rows: Option<&[usize]>,
+) {
+    let n = pops.nx() * pops.ny();
+    assert!(fx.len() == n && fy.len() == n, "force field size mismatch");
+    assert_eq!(
+        near.ny(),
+        pops.ny(),
+        "force field spans: row count mismatch"
+    );
+    let field = FieldPtrs {
+        fx: fx.as_mut_ptr(),
+        fy: fy.as_mut_ptr(),
+        near: Some(near),
+        clear: true,
+    };
+    sweep_field(pops, op, uniform, field, rows);
+}
+
+/// The sweep with a per-cell field: unforced kernel outside the spans if the uniform
+/// force is zero.
+fn sweep_field<C: Collision>(
+    pops: &mut Populations,
+    op: C,
+    uniform: [f64; 2],
+    field: FieldPtrs<'_>,
+    rows: Option<&[usize]>,
+) {
+    match uniform != [0.0, 0.0] {
+        true => sweep::<C, true>(pops, op, uniform, Some(field), rows),
+        false => sweep::<C, false>(pops, op, uniform, Some(field), rows),
+    }
+}
+
+/// A per-cell force field of the sweep: `ny·nx` values each (row-major over the local
+/// interior) at `fx`, `fy`, applied where `near` says (`None`: everywhere); written (zeroed
+/// within the spans after use) only if `clear`, which only
+/// [`stream_collide_rows_clearing`] sets, from exclusive borrows.
+#[derive(Clone, Copy)]
+struct FieldPtrs<'a> {
+    fx: *mut f64,
+    fy: *mut f64,
+    near: Option<&'a RowSpans>,
+    clear: bool,
+}
+// SAFETY: each row of the field is read (and, with `clear`, written) by the one task
+// sweeping that row; the pointers come from borrows that outlive the sweep.
+unsafe impl Send for FieldPtrs<'_> {}
+unsafe impl Sync for FieldPtrs<'_> {}
+
+/// The field of a sweep, if any.
+type FieldRef<'a> = Option<FieldPtrs<'a>>;
 
 /// The sweep; `FORCED`: the uniform force `g` is non-zero (cells outside the field's spans
 /// use it alone).
@@ -150,11 +214,22 @@ fn sweep<C: Collision, const FORCED: bool>(
             let (d4, d5, d6, d7) = (&mut d4[a..b], &mut d5[a..b], &mut d6[a..b], &mut d7[a..b]);
             let d8 = &mut d8[a..b];
             match (with_field, field) {
-                (true, Some((fx, fy, _))) => {
-                    let (rfx, rfy) = (&fx[y * nx + a..y * nx + b], &fy[y * nx + a..y * nx + b]);
-                    row_kernel::<C, true, true>(
-                        op, g, rfx, rfy, s9, d0, d1, d2, d3, d4, d5, d6, d7, d8,
-                    );
+                (true, Some(fp)) => {
+                    // SAFETY: cells [a, b) of row y lie in the field (y < ny, b ≤ nx); only
+                    // this task touches row y, and the shared view ends before the clear.
+                    unsafe {
+                        let (rfx, rfy) = (
+                            std::slice::from_raw_parts(fp.fx.add(y * nx + a), b - a),
+                            std::slice::from_raw_parts(fp.fy.add(y * nx + a), b - a),
+                        );
+                        row_kernel::<C, true, true>(
+                            op, g, rfx, rfy, s9, d0, d1, d2, d3, d4, d5, d6, d7, d8,
+                        );
+                        if fp.clear {
+                            std::slice::from_raw_parts_mut(fp.fx.add(y * nx + a), b - a).fill(0.0);
+                            std::slice::from_raw_parts_mut(fp.fy.add(y * nx + a), b - a).fill(0.0);
+                        }
+                    }
                 }
                 _ => row_kernel::<C, FORCED, false>(
                     op,
@@ -176,7 +251,7 @@ fn sweep<C: Collision, const FORCED: bool>(
         };
         match field {
             None => run(0, nx, false),
-            Some((_, _, near)) => {
+            Some(FieldPtrs { near, .. }) => {
                 let mut x = 0;
                 for &(a, b) in near.map_or(&whole[..], |s| s.row(y)) {
                     run(x, a, false);
@@ -261,5 +336,99 @@ fn row_kernel<C: Collision, const FORCED: bool, const FIELD: bool>(
         d6[x] = o[6];
         d7[x] = o[7];
         d8[x] = o[8];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lbm::{macroscopic, Trt};
+
+    /// A lattice in a non-trivial state (every cell and halo cell its own equilibrium).
+    fn lattice(nx: usize, ny: usize) -> Populations {
+        let mut p = Populations::new(nx, ny);
+        macroscopic::initialise(&mut p, 0, |x, y| {
+            (
+                1.0 + 0.01 * (x * 0.7 + y).sin(),
+                0.03 * (0.3 * y).cos(),
+                0.02 * (0.5 * x).sin(),
+            )
+        });
+        p
+    }
+
+    /// Regression for the clearing sweep (the IBM's force buffers are zeroed by the sweep
+    /// that used them): the same bits as the sweep with `Forcing::Field`, in one call or
+    /// row by row, and the field all zero afterwards.
+    #[test]
+    fn clearing_sweep_gives_the_same_bits_and_leaves_the_field_zero() {
+        let (nx, ny) = (13, 9);
+        let op = Trt::new(0.8, 0.25);
+        let mut near = RowSpans::default();
+        near.begin();
+        near.add_box(1, 5, 2, 7);
+        near.add_box(4, 8, 6, 11);
+        near.finish(ny);
+        let mut fx = vec![0.0; nx * ny];
+        let mut fy = vec![0.0; nx * ny];
+        for (y, a, b) in near.iter() {
+            for x in a..b {
+                fx[y * nx + x] = 1e-4 * (x as f64 - 6.0);
+                fy[y * nx + x] = -2e-4 * (y as f64 - 3.5);
+            }
+        }
+        let g = [1e-6, -2e-6];
+        let mut want = lattice(nx, ny);
+        stream_collide_rows(
+            &mut want,
+            op,
+            Forcing::Field {
+                uniform: g,
+                fx: &fx,
+                fy: &fy,
+                near: Some(&near),
+            },
+            None,
+        );
+        for rows in [None, Some((0..ny).rev().collect::<Vec<_>>())] {
+            let mut got = lattice(nx, ny);
+            let (mut cx, mut cy) = (fx.clone(), fy.clone());
+            match &rows {
+                None => {
+                    stream_collide_rows_clearing(&mut got, op, g, (&mut cx, &mut cy), &near, None)
+                }
+                Some(r) => {
+                    for &y in r {
+                        stream_collide_rows_clearing(
+                            &mut got,
+                            op,
+                            g,
+                            (&mut cx, &mut cy),
+                            &near,
+                            Some(&[y]),
+                        );
+                    }
+                }
+            }
+            for q in 0..Q {
+                let bits = |p: &Populations| -> Vec<u64> {
+                    (0..ny)
+                        .flat_map(|y| {
+                            let c = p.cell(0, y as isize);
+                            (0..nx).map(move |x| c + x)
+                        })
+                        .map(|i| p.plane(q)[i].to_bits())
+                        .collect()
+                };
+                let (mut w, mut g2) = (want.clone(), got.clone());
+                w.swap();
+                g2.swap();
+                assert_eq!(bits(&w), bits(&g2), "direction {q}, rows {rows:?}");
+            }
+            assert!(
+                cx.iter().chain(&cy).all(|v| v.to_bits() == 0),
+                "field left non-zero"
+            );
+        }
     }
 }
