@@ -176,6 +176,18 @@ impl FluidSlab {
             self.halo_fresh,
             "fill_halo() must precede sweep_rows_beside()"
         );
+        // The pool thread's sweep reads a force field but never clears it: with
+        // `clear_force` it must get rows without force (the time loop gives it rows out of
+        // every particle's reach, or sweeps before the field is set).
+        debug_assert!(
+            !self.clear_force
+                || self.force_field.is_none()
+                || rows.iter().all(|&y| self
+                    .force_near
+                    .as_ref()
+                    .is_some_and(|n| n.row(y).is_empty())),
+            "sweep_rows_beside: rows with force under clear_force"
+        );
         let forcing = forcing_of(&self.force_field, self.force_near.as_ref(), self.body_force);
         let (pops, op) = (&mut self.pops, self.op);
         let mut spent = 0.0;
