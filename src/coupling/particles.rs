@@ -175,6 +175,8 @@ pub struct ParticleCoupling {
     /// Inside-fluid row sums per destination rank, from `force_field_into` to
     /// `exchange_loads`.
     pending_inside: Option<Vec<Vec<f64>>>,
+    /// Home marker forces of this step for `set_loads`, formed at the end of the forcing.
+    pending_forces: Option<HomeLoads>,
     /// Which particles sub-cycle this step, from `begin_dem` to `finish_dem`.
     pending_dem: Option<(crate::dem::Activity, bool)>,
 }
@@ -212,6 +214,17 @@ const ROW_WORDS: usize = 5;
 
 /// `look(id)`, or the value remembered in `last` when `id` is the id looked up last: the
 /// loops over marker forces meet each particle's markers in a row, one lookup each.
+/// Per-marker forces of the owned particles and the packed words per IBM partner
+/// ([`ParticleCoupling::home_loads`]).
+type HomeLoads = (Vec<[f64; 2]>, Vec<Vec<f64>>);
+
+/// Index of rank `q` among the (sorted) IBM partners.
+fn partner_slot(q: usize, partners: &[usize]) -> usize {
+    partners
+        .binary_search(&q)
+        .unwrap_or_else(|_| panic!("IBM loads for rank {q}, not an IBM partner (a bug)"))
+}
+
 fn same_as_last(
     last: &mut Option<(u64, usize)>,
     id: u64,
@@ -318,6 +331,7 @@ impl ParticleCoupling {
             n_sub: 0,
             inside_prev: BTreeMap::new(),
             pending_inside: None,
+            pending_forces: None,
             pending_dem: None,
             partners: Vec::new(),
         };
@@ -769,6 +783,9 @@ impl ParticleCoupling {
             })?;
         // The force field is zero outside the cells spread to (within `near`).
         *out = self.mdf.take_force_field();
+        let me = mpi::traits::Communicator::rank(world) as usize;
+        let starts = self.marker_starts();
+        self.pending_forces = Some(self.home_loads(me, &starts));
         self.pending_inside = if self.internal_fluid {
             Some(self.inside_momentum(decomp, (&out.0, &out.1)))
         } else {
@@ -788,6 +805,47 @@ impl ParticleCoupling {
     ) -> Result<(), ParticleError> {
         let inside = self.pending_inside.take();
         self.set_loads(world, inside, idle)
+    }
+
+    /// Where each particle's markers start in the marker set, by id.
+    fn marker_starts(&self) -> HashMap<u64, usize> {
+        self.markers
+            .particles()
+            .iter()
+            .map(|pm| (pm.id, pm.markers.start))
+            .collect()
+    }
+
+    /// This rank's home marker forces, sorted for [`set_loads`](Self::set_loads): those of
+    /// particles owned here at their marker index (the rest zero), the others packed per
+    /// IBM partner as [number of words, (id, index, F_x, F_y)…]. Formed at the end of
+    /// the forcing, while its per-marker arrays are in cache: formed in `set_loads`, after
+    /// the sweep of the forced rows, the walk over the plan's entries missed the cache at
+    /// every entry (half of that function's time, profiled).
+    fn home_loads(&self, me: usize, starts: &HashMap<u64, usize>) -> HomeLoads {
+        let mut forces = vec![[0.0f64; 2]; self.markers.len()];
+        let mut send: Vec<Vec<f64>> = vec![vec![0.0]; self.partners.len()];
+        // Home forces come grouped by particle (marker order): one owner and one start
+        // lookup per particle.
+        let (mut last, mut last_start) = (None, None);
+        for hf in self.mdf.home_forces() {
+            let owner = same_as_last(&mut last, hf.particle, |id| self.owner_of(id));
+            if owner == me {
+                let start = same_as_last(&mut last_start, hf.particle, |id| starts[&id]);
+                forces[start + hf.index as usize] = hf.force;
+            } else {
+                send[partner_slot(owner, &self.partners)].extend_from_slice(&[
+                    hf.particle as f64,
+                    hf.index as f64,
+                    hf.force[0],
+                    hf.force[1],
+                ]);
+            }
+        }
+        for o in &mut send {
+            o[0] = (o.len() - 1) as f64;
+        }
+        (forces, send)
     }
 
     /// Owner rank of a particle held here (since the last selection).
@@ -899,46 +957,18 @@ impl ParticleCoupling {
         // stays on this rank is not packed: its forces go straight to their place and its
         // row sums into the list (packing and copying them was most of this function).
         let me = mpi::traits::Communicator::rank(world) as usize;
-        let slot = |q: usize, partners: &[usize]| {
-            partners
-                .binary_search(&q)
-                .unwrap_or_else(|_| panic!("IBM loads for rank {q}, not an IBM partner (a bug)"))
+        let starts = self.marker_starts();
+        let (mut forces, mut send) = match self.pending_forces.take() {
+            Some(p) => p,
+            None => self.home_loads(me, &starts),
         };
-        let starts: HashMap<u64, usize> = self
-            .markers
-            .particles()
-            .iter()
-            .map(|pm| (pm.id, pm.markers.start))
-            .collect();
-        let mut forces = vec![[0.0f64; 2]; self.markers.len()];
-        let mut send: Vec<Vec<f64>> = vec![vec![0.0]; self.partners.len()];
-        // Home forces come grouped by particle (marker order): one owner and one start
-        // lookup per particle.
-        let (mut last, mut last_start) = (None, None);
-        for hf in self.mdf.home_forces() {
-            let owner = same_as_last(&mut last, hf.particle, |id| self.owner_of(id));
-            if owner == me {
-                let start = same_as_last(&mut last_start, hf.particle, |id| starts[&id]);
-                forces[start + hf.index as usize] = hf.force;
-            } else {
-                send[slot(owner, &self.partners)].extend_from_slice(&[
-                    hf.particle as f64,
-                    hf.index as f64,
-                    hf.force[0],
-                    hf.force[1],
-                ]);
-            }
-        }
-        for o in &mut send {
-            o[0] = (o.len() - 1) as f64;
-        }
         let has_inside = inside_rows.is_some();
         let mut rows_in: Vec<f64> = Vec::new();
         if let Some(mut rows) = inside_rows {
             rows_in = std::mem::take(&mut rows[me]);
             for (q, r) in rows.into_iter().enumerate() {
                 if !r.is_empty() {
-                    send[slot(q, &self.partners)].extend_from_slice(&r);
+                    send[partner_slot(q, &self.partners)].extend_from_slice(&r);
                 }
             }
         }
