@@ -38,13 +38,14 @@ impl Operator {
         field: (&mut [f64], &mut [f64]),
         near: &RowSpans,
         rows: Option<&[usize]>,
+        next: Option<&mut lbm::NextMoments<'_>>,
     ) {
         match self {
             Operator::Bgk(op) => {
-                lbm::stream_collide_rows_clearing(pops, op, uniform, field, near, rows)
+                lbm::stream_collide_rows_clearing(pops, op, uniform, field, near, rows, next)
             }
             Operator::Trt(op) => {
-                lbm::stream_collide_rows_clearing(pops, op, uniform, field, near, rows)
+                lbm::stream_collide_rows_clearing(pops, op, uniform, field, near, rows, next)
             }
         }
     }
@@ -141,13 +142,19 @@ impl FluidSlab {
 
     /// The stream–collide sweep of `rows` (all with `None`) with the forcing as set now.
     fn sweep(&mut self, rows: Option<&[usize]>) {
+        self.sweep_next(rows, None);
+    }
+
+    /// [`sweep`](Self::sweep), forming the next step's ρ/u* near the particles on the way
+    /// where the force field is cleared ([`lbm::NextMoments`]).
+    fn sweep_next(&mut self, rows: Option<&[usize]>, next: Option<&mut lbm::NextMoments<'_>>) {
         if let (true, Some((fx, fy)), Some(near)) = (
             self.clear_force,
             self.force_field.as_mut(),
             self.force_near.as_ref(),
         ) {
             let (op, g) = (self.op, self.body_force);
-            op.sweep_clearing(&mut self.pops, g, (fx, fy), near, rows);
+            op.sweep_clearing(&mut self.pops, g, (fx, fy), near, rows, next);
             return;
         }
         let forcing = forcing_of(&self.force_field, self.force_near.as_ref(), self.body_force);
@@ -161,6 +168,21 @@ impl FluidSlab {
     pub fn sweep_rows(&mut self, rows: &[usize]) {
         debug_assert!(self.halo_fresh, "fill_halo() must precede sweep_rows()");
         self.sweep(Some(rows));
+    }
+
+    /// [`sweep_rows`](Self::sweep_rows) that also forms the next step's ρ and u* of the
+    /// spans of the force field's rows whose neighbours it sweeps with them (with
+    /// `clear_force` and one thread; see [`lbm::NextMoments`]): hand `next.done` and the
+    /// spans to the next step's [`fields_into`](Self::fields_into), which then computes
+    /// only the other cells. The same bits.
+    pub fn sweep_rows_with_moments(&mut self, rows: &[usize], next: &mut lbm::NextMoments<'_>) {
+        debug_assert!(self.halo_fresh, "fill_halo() must precede sweep_rows()");
+        self.sweep_next(Some(rows), Some(next));
+    }
+
+    /// The body force the next step's ρ/u* use (as [`fields_into`](Self::fields_into)).
+    pub fn moments_force(&self) -> [f64; 2] {
+        self.body_force
     }
 
     /// [`sweep_rows`](Self::sweep_rows) of `rows` on one pool thread while `work()` runs on
@@ -244,7 +266,9 @@ impl FluidSlab {
 
     /// ρ and u* (lattice units) of the cells of `spans` (own rows, global columns) into
     /// window arrays that hold `first_row` rows before the own rows (see
-    /// [`lbm::macroscopic::compute_rows_into`]). Collective (the halo fill).
+    /// [`lbm::macroscopic::compute_rows_into`]), but for the cells the last sweep formed
+    /// already (`formed`: the spans and rows of its [`lbm::NextMoments`], into these same
+    /// arrays; the populations unchanged since). Collective (the halo fill).
     pub fn fields_into(
         &mut self,
         comm: &SimpleCommunicator,
@@ -252,14 +276,16 @@ impl FluidSlab {
         spans: &RowSpans,
         first_row: usize,
         out: lbm::macroscopic::FieldsMut<'_>,
+        formed: Option<(&RowSpans, &[bool])>,
     ) {
         self.fill_halo(comm, decomp);
-        lbm::macroscopic::compute_rows_into(
+        lbm::macroscopic::compute_rows_into_except(
             &self.pops,
             self.forcing(),
             out,
             first_row,
-            Some(spans),
+            spans,
+            formed,
         );
     }
 }

@@ -529,6 +529,12 @@ pub fn run(
     let mut force_buf: (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
     let mut force_zeroed = false;
     slab.clear_force = true;
+    // The next step's ρ/u* near the particles that the sweep of the forced rows formed
+    // (`NextMoments`, one thread): its spans and rows, valid for the next step only and
+    // while the row split stays.
+    let mut formed_spans = RowSpans::default();
+    let mut formed_rows: Vec<bool> = Vec::new();
+    let mut formed_valid = false;
     let rebalance_due = |step: u64| {
         size > 1 && case.balance.every > 0 && (step == start || step % case.balance.every == 0)
     };
@@ -549,6 +555,7 @@ pub fn run(
             if let Some(r) =
                 super::balance::rebalance(world, case, &mut d, &mut slab, pc, &mut near)
             {
+                formed_valid = false;
                 resplits.set(resplits.get() + 1);
                 if rank == 0 {
                     tracing::debug!(
@@ -612,7 +619,9 @@ pub fn run(
             pc.check_within_reach(&decomp, &near, &maybe)
                 .map_err(local)?;
             let (first, win) = pc.windows_mut(&decomp);
-            slab.fields_into(world, &decomp, &near, first, win);
+            let formed = formed_valid.then_some((&formed_spans, &formed_rows[..]));
+            slab.fields_into(world, &decomp, &near, first, win, formed);
+            formed_valid = false;
             stages.fields += lap(&mut mark);
             swept.clear();
             swept.resize(decomp.ny, false);
@@ -664,7 +673,26 @@ pub fn run(
             // work between two synchronisations, so one rank's larger forcing and
             // another's larger sweep even out.
             let t = Instant::now();
-            slab.sweep_rows(&forced);
+            if rayon::current_num_threads() == 1 {
+                // Form the next step's ρ/u* of these rows on the way (in cache now).
+                if let Some(n) = slab.force_near.as_ref() {
+                    formed_spans.clone_from(n);
+                }
+                formed_rows.clear();
+                formed_rows.resize(decomp.ny, false);
+                let g = slab.moments_force();
+                let (first, out) = pc.windows_mut(&decomp);
+                let mut next = crate::lbm::NextMoments {
+                    g,
+                    out,
+                    first_row: first,
+                    done: &mut formed_rows,
+                };
+                slab.sweep_rows_with_moments(&forced, &mut next);
+                formed_valid = true;
+            } else {
+                slab.sweep_rows(&forced);
+            }
             idle_s += t.elapsed().as_secs_f64();
             let mut idle = || sweep_some(&mut slab, &free, &mut done, &mut idle_s);
             pc.exchange_loads(world, &mut idle).map_err(local)?;

@@ -94,11 +94,66 @@ pub fn compute_rows_into(
     }
 }
 
+/// [`compute_rows_into`] of the cells of `spans` except those `formed` holds (the spans
+/// and rows of a sweep's [`crate::lbm::NextMoments`]: for each row marked there, its spans
+/// without the first and last column), which keep their values.
+pub fn compute_rows_into_except(
+    pops: &Populations,
+    forcing: Forcing<'_>,
+    out: FieldsMut<'_>,
+    first_row: usize,
+    spans: &RowSpans,
+    formed: Option<(&RowSpans, &[bool])>,
+) {
+    let Some((pre, done)) = formed else {
+        return compute_rows_into(pops, forcing, out, first_row, Some(spans));
+    };
+    let (nx, ny) = (pops.nx(), pops.ny());
+    let (rho, ux, uy) = out;
+    let (g, field) = match forcing {
+        Forcing::None => ([0.0; 2], None),
+        Forcing::Uniform(g) => (g, None),
+        Forcing::Field {
+            uniform, fx, fy, ..
+        } => (uniform, Some((fx, fy))),
+    };
+    let planes: [&[f64]; Q] = std::array::from_fn(|q| pops.plane(q));
+    let stride = pops.stride();
+    for y in 0..ny {
+        let o = (first_row + y) * nx;
+        let (r, u, v) = (&mut rho[o..o + nx], &mut ux[o..o + nx], &mut uy[o..o + nx]);
+        for &(x0, x1) in spans.row(y) {
+            let mut x = x0;
+            if done.get(y).copied().unwrap_or(false) {
+                for &(a, b) in pre.row(y) {
+                    let (a, b) = (a.max(1), b.min(nx.saturating_sub(1)));
+                    if a >= b || b <= x {
+                        continue;
+                    }
+                    if a >= x1 {
+                        break;
+                    }
+                    if a > x {
+                        row_span(&planes, stride, g, field, nx, y, x, a, r, u, v);
+                    }
+                    x = b;
+                    if x >= x1 {
+                        break;
+                    }
+                }
+            }
+            if x < x1 {
+                row_span(&planes, stride, g, field, nx, y, x, x1, r, u, v);
+            }
+        }
+    }
+}
+
 /// ρ and u of the cells `x0..x1` of interior row y into `r`, `ux`, `uy` (that row of the
 /// output), with the uniform force `g` plus the field's value at each cell.
 #[allow(clippy::too_many_arguments)]
 #[inline]
-fn row_span(
+pub(crate) fn row_span(
     planes: &[&[f64]; Q],
     stride: usize,
     g: [f64; 2],

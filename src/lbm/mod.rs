@@ -16,4 +16,6 @@ pub use collision::{Bgk, Collision, Trt};
 pub use macroscopic::Fields;
 pub use spans::RowSpans;
 pub use storage::Populations;
-pub use stream::{stream_collide, stream_collide_rows, stream_collide_rows_clearing, Forcing};
+pub use stream::{
+    stream_collide, stream_collide_rows, stream_collide_rows_clearing, Forcing, NextMoments,
+};

@@ -106,6 +106,11 @@ impl Populations {
         (src, dst)
     }
 
+    /// Elements of one padded plane (`stride · (ny + 2)`).
+    pub fn plane_len(&self) -> usize {
+        self.stride * (self.ny + 2)
+    }
+
     /// The current plane of direction q (padded layout, see [`Populations::cell`]).
     pub fn plane(&self, q: usize) -> &[f64] {
         let b = self.base(self.cur, q);

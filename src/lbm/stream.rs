@@ -72,8 +72,8 @@ pub fn stream_collide_rows<C: Collision>(
     rows: Option<&[usize]>,
 ) {
     match forcing {
-        Forcing::None => sweep::<C, false>(pops, op, [0.0; 2], None, rows),
-        Forcing::Uniform(g) => sweep::<C, true>(pops, op, g, None, rows),
+        Forcing::None => sweep::<C, false>(pops, op, [0.0; 2], None, rows, None),
+        Forcing::Uniform(g) => sweep::<C, true>(pops, op, g, None, rows, None),
         Forcing::Field {
             uniform,
             fx,
@@ -91,9 +91,28 @@ pub fn stream_collide_rows<C: Collision>(
                 near,
                 clear: false,
             };
-            sweep_field(pops, op, uniform, field, rows);
+            sweep_field(pops, op, uniform, field, rows, None);
         }
     }
+}
+
+/// The next step's ρ and u* (the pre-forcing fields the IBM reads), formed by the sweep
+/// right after it wrote the rows they pull from, while those are in cache
+/// ([`stream_collide_rows_clearing`]): for every row y of `rows` whose neighbours y ± 1 are
+/// swept just before and after it in the same call, the cells of the spans of row y
+/// (`near`) except the first and last column (which pull from the halo, not filled yet)
+/// are written as [`crate::lbm::macroscopic::compute_rows_into`] would write them on the
+/// next step (the same sums in the same order, uniform force `g`): into `out` at row
+/// `first_row + y`, with `done[y]` set. One thread only (with more, nothing is formed).
+pub struct NextMoments<'a> {
+    /// Uniform body force of the next step's ρ/u* (lattice units).
+    pub g: [f64; 2],
+    /// (ρ, u_x, u_y), row-major, `first_row` rows before the slab's.
+    pub out: super::macroscopic::FieldsMut<'a>,
+    /// Rows of `out` before interior row 0.
+    pub first_row: usize,
+    /// Per interior row: its spans were formed here.
+    pub done: &'a mut [bool],
 }
 
 /// [`stream_collide_rows`] with the force field `fx`, `fy` (plus the uniform force
@@ -110,6 +129,7 @@ pub fn stream_collide_rows_clearing<C: Collision>(
     (fx, fy): (&mut [f64], &mut [f64]),
     near: &RowSpans,
     rows: Option<&[usize]>,
+    next: Option<&mut NextMoments<'_>>,
 ) {
     let n = pops.nx() * pops.ny();
     assert!(fx.len() == n && fy.len() == n, "force field size mismatch");
@@ -124,7 +144,7 @@ pub fn stream_collide_rows_clearing<C: Collision>(
         near: Some(near),
         clear: true,
     };
-    sweep_field(pops, op, uniform, field, rows);
+    sweep_field(pops, op, uniform, field, rows, next);
 }
 
 /// The sweep with a per-cell field: unforced kernel outside the spans if the uniform
@@ -135,10 +155,11 @@ fn sweep_field<C: Collision>(
     uniform: [f64; 2],
     field: FieldPtrs<'_>,
     rows: Option<&[usize]>,
+    next: Option<&mut NextMoments<'_>>,
 ) {
     match uniform != [0.0, 0.0] {
-        true => sweep::<C, true>(pops, op, uniform, Some(field), rows),
-        false => sweep::<C, false>(pops, op, uniform, Some(field), rows),
+        true => sweep::<C, true>(pops, op, uniform, Some(field), rows, next),
+        false => sweep::<C, false>(pops, op, uniform, Some(field), rows, next),
     }
 }
 
@@ -169,8 +190,10 @@ fn sweep<C: Collision, const FORCED: bool>(
     g: [f64; 2],
     field: FieldRef<'_>,
     rows: Option<&[usize]>,
+    next: Option<&mut NextMoments<'_>>,
 ) {
     let (nx, ny, stride) = (pops.nx(), pops.ny(), pops.stride());
+    let plane_len = pops.plane_len();
     if let Some(r) = rows {
         assert!(r.iter().all(|&y| y < ny), "sweep rows beyond the slab");
     }
@@ -267,9 +290,48 @@ fn sweep<C: Collision, const FORCED: bool>(
     match (rows, rayon::current_num_threads() == 1) {
         (None, true) => (0..ny).for_each(row),
         (None, false) => (0..ny).into_par_iter().with_min_len(min_len).for_each(row),
-        (Some(r), true) => r.iter().copied().for_each(row),
+        (Some(r), true) => match (next, field.and_then(|f| f.near)) {
+            (Some(nm), Some(near)) => {
+                for (k, &y) in r.iter().enumerate() {
+                    row(y);
+                    if k >= 2 && r[k - 1] + 1 == y && r[k - 2] + 2 == y {
+                        // SAFETY: a shared view of the destination planes while no row is
+                        // being written (one thread; dropped before the next row).
+                        let planes: [&[f64]; Q] = std::array::from_fn(|q| unsafe {
+                            std::slice::from_raw_parts(p.dst[q] as *const f64, plane_len)
+                        });
+                        next_moments_row(&planes, stride, nx, near, y - 1, nm);
+                    }
+                }
+            }
+            _ => r.iter().copied().for_each(row),
+        },
         (Some(r), false) => r.par_iter().copied().with_min_len(min_len).for_each(row),
     }
+}
+
+/// [`NextMoments`] of interior row `y` from the destination planes.
+fn next_moments_row(
+    planes: &[&[f64]; Q],
+    stride: usize,
+    nx: usize,
+    near: &RowSpans,
+    y: usize,
+    nm: &mut NextMoments<'_>,
+) {
+    let o = (nm.first_row + y) * nx;
+    let (r, ux, uy) = (
+        &mut nm.out.0[o..o + nx],
+        &mut nm.out.1[o..o + nx],
+        &mut nm.out.2[o..o + nx],
+    );
+    for &(a, b) in near.row(y) {
+        let (a, b) = (a.max(1), b.min(nx.saturating_sub(1)));
+        if a < b {
+            super::macroscopic::row_span(planes, stride, nm.g, None, nx, y, a, b, r, ux, uy);
+        }
+    }
+    nm.done[y] = true;
 }
 
 /// The 9 pulled source rows of one destination row, one per direction.
@@ -394,9 +456,15 @@ mod tests {
             let mut got = lattice(nx, ny);
             let (mut cx, mut cy) = (fx.clone(), fy.clone());
             match &rows {
-                None => {
-                    stream_collide_rows_clearing(&mut got, op, g, (&mut cx, &mut cy), &near, None)
-                }
+                None => stream_collide_rows_clearing(
+                    &mut got,
+                    op,
+                    g,
+                    (&mut cx, &mut cy),
+                    &near,
+                    None,
+                    None,
+                ),
                 Some(r) => {
                     for &y in r {
                         stream_collide_rows_clearing(
@@ -406,6 +474,7 @@ mod tests {
                             (&mut cx, &mut cy),
                             &near,
                             Some(&[y]),
+                            None,
                         );
                     }
                 }
@@ -429,6 +498,102 @@ mod tests {
                 cx.iter().chain(&cy).all(|v| v.to_bits() == 0),
                 "field left non-zero"
             );
+        }
+    }
+
+    /// The next step's ρ/u* formed by the sweep ([`NextMoments`]) are the bits the next
+    /// step's pass computes, and that pass, told what was formed, fills in the rest (the
+    /// rows whose neighbours were not swept in the same call, the edge columns).
+    #[test]
+    fn moments_formed_by_the_sweep_match_the_next_steps_pass() {
+        let (nx, ny, first) = (13, 9, 2);
+        let op = Trt::new(0.8, 0.25);
+        let g = [1e-6, -2e-6];
+        let mut near = RowSpans::default();
+        near.begin();
+        near.add_box(0, 5, 0, 7);
+        near.add_box(4, 9, 6, 13);
+        near.finish(ny);
+        let n = (ny + 2 * first) * nx;
+        let nan = || vec![f64::NAN; n];
+        let (mut r, mut u, mut v) = (nan(), nan(), nan());
+        let mut done = vec![false; ny];
+        let mut pops = lattice(nx, ny);
+        let (mut fx, mut fy) = (vec![0.0; nx * ny], vec![0.0; nx * ny]);
+        fx[3 * nx + 4] = 1e-4;
+        // Rows 0..=5 in one call, then 6..=8 in another: rows 1..=4 and 7 are formed (on
+        // one thread, the only case the sweep forms them).
+        let one = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        for rows in [&[0, 1, 2, 3, 4, 5][..], &[6, 7, 8][..]] {
+            let mut next = NextMoments {
+                g,
+                out: (&mut r, &mut u, &mut v),
+                first_row: first,
+                done: &mut done,
+            };
+            one.install(|| {
+                stream_collide_rows_clearing(
+                    &mut pops,
+                    op,
+                    g,
+                    (&mut fx, &mut fy),
+                    &near,
+                    Some(rows),
+                    Some(&mut next),
+                )
+            });
+        }
+        pops.swap();
+        let formed: Vec<usize> = (0..ny).filter(|&y| done[y]).collect();
+        assert_eq!(formed, vec![1, 2, 3, 4, 7]);
+        let (mut wr, mut wu, mut wv) = (nan(), nan(), nan());
+        let forcing = Forcing::Uniform(g);
+        macroscopic::compute_rows_into(
+            &pops,
+            forcing,
+            (&mut wr, &mut wu, &mut wv),
+            first,
+            Some(&near),
+        );
+        let bits = |a: &[f64], i: usize| a[i].to_bits();
+        for (y, a, b) in near.iter() {
+            for x in a..b {
+                let i = (first + y) * nx + x;
+                let inner = done[y] && x >= 1 && x + 1 < nx;
+                assert_eq!(
+                    inner,
+                    !r[i].is_nan(),
+                    "formed exactly the inner cells ({x}, {y})"
+                );
+                if inner {
+                    for (got, want) in [(&r, &wr), (&u, &wu), (&v, &wv)] {
+                        assert_eq!(bits(got, i), bits(want, i), "cell ({x}, {y})");
+                    }
+                }
+            }
+        }
+        macroscopic::compute_rows_into_except(
+            &pops,
+            forcing,
+            (&mut r, &mut u, &mut v),
+            first,
+            &near,
+            Some((&near, &done)),
+        );
+        for (y, a, b) in near.iter() {
+            for x in a..b {
+                let i = (first + y) * nx + x;
+                for (got, want) in [(&r, &wr), (&u, &wu), (&v, &wv)] {
+                    assert_eq!(
+                        bits(got, i),
+                        bits(want, i),
+                        "cell ({x}, {y}) after the pass"
+                    );
+                }
+            }
         }
     }
 }
