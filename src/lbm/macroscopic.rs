@@ -63,13 +63,7 @@ pub fn compute_rows_into(
         &mut ux[range.clone()],
         &mut uy[range],
     );
-    let (g, field) = match forcing {
-        Forcing::None => ([0.0; 2], None),
-        Forcing::Uniform(g) => (g, None),
-        Forcing::Field {
-            uniform, fx, fy, ..
-        } => (uniform, Some((fx, fy))),
-    };
+    let (g, field) = uniform_and_field(forcing);
     let planes: [&[f64]; Q] = std::array::from_fn(|q| pops.plane(q));
     let stride = pops.stride();
     let row = |(y, ((r, ux), uy)): RowOut<'_>| {
@@ -94,6 +88,20 @@ pub fn compute_rows_into(
     }
 }
 
+/// A per-cell force field (fx, fy).
+type FieldSlices<'a> = (&'a [f64], &'a [f64]);
+
+/// The uniform force and the per-cell field (if any) of a forcing.
+fn uniform_and_field(forcing: Forcing<'_>) -> ([f64; 2], Option<FieldSlices<'_>>) {
+    match forcing {
+        Forcing::None => ([0.0; 2], None),
+        Forcing::Uniform(g) => (g, None),
+        Forcing::Field {
+            uniform, fx, fy, ..
+        } => (uniform, Some((fx, fy))),
+    }
+}
+
 /// [`compute_rows_into`] of the cells of `spans` except those `formed` holds (the spans
 /// and rows of a sweep's [`crate::lbm::NextMoments`]: for each row marked there, its spans
 /// without the first and last column), which keep their values.
@@ -110,13 +118,7 @@ pub fn compute_rows_into_except(
     };
     let (nx, ny) = (pops.nx(), pops.ny());
     let (rho, ux, uy) = out;
-    let (g, field) = match forcing {
-        Forcing::None => ([0.0; 2], None),
-        Forcing::Uniform(g) => (g, None),
-        Forcing::Field {
-            uniform, fx, fy, ..
-        } => (uniform, Some((fx, fy))),
-    };
+    let (g, field) = uniform_and_field(forcing);
     let planes: [&[f64]; Q] = std::array::from_fn(|q| pops.plane(q));
     let stride = pops.stride();
     for y in 0..ny {
