@@ -52,9 +52,42 @@ pub fn compute(pops: &Populations, forcing: Forcing<'_>, out: &mut Fields) {
 pub fn compute_rows_into(
     pops: &Populations,
     forcing: Forcing<'_>,
+    out: FieldsMut<'_>,
+    first_row: usize,
+    spans: Option<&RowSpans>,
+) {
+    rows_into(pops, forcing, out, first_row, spans, None);
+}
+
+/// [`compute_rows_into`] of the cells of `spans` except those `formed` holds (the spans
+/// and rows of a sweep's [`crate::lbm::NextMoments`]: in each row marked there, the
+/// [`formed_cells`] of its spans), which keep their values.
+pub fn compute_rows_into_except(
+    pops: &Populations,
+    forcing: Forcing<'_>,
+    out: FieldsMut<'_>,
+    first_row: usize,
+    spans: &RowSpans,
+    formed: Option<(&RowSpans, &[bool])>,
+) {
+    rows_into(pops, forcing, out, first_row, Some(spans), formed);
+}
+
+/// The cells `[a, b)` of a span `[x0, x1)` that a sweep forms for the next step
+/// ([`crate::lbm::NextMoments`]): all but the first and last column of the row, which
+/// pull from the halo (filled only at the next step).
+pub(crate) fn formed_cells(x0: usize, x1: usize, nx: usize) -> (usize, usize) {
+    (x0.max(1), x1.min(nx.saturating_sub(1)))
+}
+
+/// The pass of [`compute_rows_into`] and [`compute_rows_into_except`].
+fn rows_into(
+    pops: &Populations,
+    forcing: Forcing<'_>,
     (rho, ux, uy): FieldsMut<'_>,
     first_row: usize,
     spans: Option<&RowSpans>,
+    formed: Option<(&RowSpans, &[bool])>,
 ) {
     let (nx, ny) = (pops.nx(), pops.ny());
     let range = first_row * nx..(first_row + ny) * nx;
@@ -63,13 +96,43 @@ pub fn compute_rows_into(
         &mut ux[range.clone()],
         &mut uy[range],
     );
-    let (g, field) = uniform_and_field(forcing);
+    let (g, field) = match forcing {
+        Forcing::None => ([0.0; 2], None),
+        Forcing::Uniform(g) => (g, None),
+        Forcing::Field {
+            uniform, fx, fy, ..
+        } => (uniform, Some((fx, fy))),
+    };
     let planes: [&[f64]; Q] = std::array::from_fn(|q| pops.plane(q));
     let stride = pops.stride();
     let row = |(y, ((r, ux), uy)): RowOut<'_>| {
         let whole = [(0, nx)];
+        let pre = match formed {
+            Some((pre, done)) if done.get(y).copied().unwrap_or(false) => pre.row(y),
+            _ => &[],
+        };
         for &(x0, x1) in spans.map_or(&whole[..], |s| s.row(y)) {
-            row_span(&planes, stride, g, field, nx, y, x0, x1, r, ux, uy);
+            // The cells of [x0, x1) not formed already, left to right.
+            let mut x = x0;
+            for &(a, b) in pre {
+                let (a, b) = formed_cells(a, b, nx);
+                if a >= b || b <= x {
+                    continue;
+                }
+                if a >= x1 {
+                    break;
+                }
+                if a > x {
+                    row_span(&planes, stride, g, field, nx, y, x, a, r, ux, uy);
+                }
+                x = b;
+                if x >= x1 {
+                    break;
+                }
+            }
+            if x < x1 {
+                row_span(&planes, stride, g, field, nx, y, x, x1, r, ux, uy);
+            }
         }
     };
     // One thread: stay on the caller (see `stream::sweep`).
@@ -85,69 +148,6 @@ pub fn compute_rows_into(
             .zip(uy.par_chunks_mut(nx))
             .enumerate()
             .for_each(row);
-    }
-}
-
-/// A per-cell force field (fx, fy).
-type FieldSlices<'a> = (&'a [f64], &'a [f64]);
-
-/// The uniform force and the per-cell field (if any) of a forcing.
-fn uniform_and_field(forcing: Forcing<'_>) -> ([f64; 2], Option<FieldSlices<'_>>) {
-    match forcing {
-        Forcing::None => ([0.0; 2], None),
-        Forcing::Uniform(g) => (g, None),
-        Forcing::Field {
-            uniform, fx, fy, ..
-        } => (uniform, Some((fx, fy))),
-    }
-}
-
-/// [`compute_rows_into`] of the cells of `spans` except those `formed` holds (the spans
-/// and rows of a sweep's [`crate::lbm::NextMoments`]: for each row marked there, its spans
-/// without the first and last column), which keep their values.
-pub fn compute_rows_into_except(
-    pops: &Populations,
-    forcing: Forcing<'_>,
-    out: FieldsMut<'_>,
-    first_row: usize,
-    spans: &RowSpans,
-    formed: Option<(&RowSpans, &[bool])>,
-) {
-    let Some((pre, done)) = formed else {
-        return compute_rows_into(pops, forcing, out, first_row, Some(spans));
-    };
-    let (nx, ny) = (pops.nx(), pops.ny());
-    let (rho, ux, uy) = out;
-    let (g, field) = uniform_and_field(forcing);
-    let planes: [&[f64]; Q] = std::array::from_fn(|q| pops.plane(q));
-    let stride = pops.stride();
-    for y in 0..ny {
-        let o = (first_row + y) * nx;
-        let (r, u, v) = (&mut rho[o..o + nx], &mut ux[o..o + nx], &mut uy[o..o + nx]);
-        for &(x0, x1) in spans.row(y) {
-            let mut x = x0;
-            if done.get(y).copied().unwrap_or(false) {
-                for &(a, b) in pre.row(y) {
-                    let (a, b) = (a.max(1), b.min(nx.saturating_sub(1)));
-                    if a >= b || b <= x {
-                        continue;
-                    }
-                    if a >= x1 {
-                        break;
-                    }
-                    if a > x {
-                        row_span(&planes, stride, g, field, nx, y, x, a, r, u, v);
-                    }
-                    x = b;
-                    if x >= x1 {
-                        break;
-                    }
-                }
-            }
-            if x < x1 {
-                row_span(&planes, stride, g, field, nx, y, x, x1, r, u, v);
-            }
-        }
     }
 }
 

@@ -326,7 +326,7 @@ fn next_moments_row(
         &mut nm.out.2[o..o + nx],
     );
     for &(a, b) in near.row(y) {
-        let (a, b) = (a.max(1), b.min(nx.saturating_sub(1)));
+        let (a, b) = super::macroscopic::formed_cells(a, b, nx);
         if a < b {
             super::macroscopic::row_span(planes, stride, nm.g, None, nx, y, a, b, r, ux, uy);
         }
