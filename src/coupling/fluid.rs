@@ -180,11 +180,6 @@ impl FluidSlab {
         self.sweep_next(Some(rows), Some(next));
     }
 
-    /// The body force the next step's ρ/u* use (as [`fields_into`](Self::fields_into)).
-    pub fn moments_force(&self) -> [f64; 2] {
-        self.body_force
-    }
-
     /// [`sweep_rows`](Self::sweep_rows) of `rows` on one pool thread while `work()` runs on
     /// the calling thread; returns what `work` returns and the seconds that thread spent
     /// sweeping, once both are done. `work` must not touch this slab (the borrow rules see

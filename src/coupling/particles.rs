@@ -725,7 +725,8 @@ impl ParticleCoupling {
     /// caller until the next call, which takes them back: pass them back unchanged (only
     /// the cells the forcing spread to are cleared then, not the whole slab), or zeroed
     /// everywhere with `zeroed` (as the sweep leaves them,
-    /// [`super::fluid::FluidSlab::clear_force`]: then nothing is cleared). Only the IBM
+    /// [`super::fluid::FluidSlab::clear_force`]: then nothing is cleared); buffers of
+    /// another size (e.g. empty) start from fresh zeros either way. Only the IBM
     /// partner ranks take part (see `ibm_partners`); while waiting
     /// for them, `idle()` does other work (returning false when there is none left).
     /// Collective among the partners.

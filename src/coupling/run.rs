@@ -525,9 +525,9 @@ pub fn run(
     // The DEM of a step takes at least this long (s) before rows are swept beside it.
     const BESIDE_DEM_MIN_S: f64 = 1e-4;
     // The force field's buffers between the forcing and the sweep, which zeroes them where
-    // it used them (so the forcing need not clear them: `force_zeroed`).
+    // it used them: they come back to the forcing all zero (or, at the first step, empty),
+    // so it need not clear them.
     let mut force_buf: (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
-    let mut force_zeroed = false;
     slab.clear_force = true;
     // The next step's ρ/u* near the particles that the sweep of the forced rows formed
     // (`NextMoments`, one thread): its spans and rows, valid for the next step only and
@@ -638,6 +638,7 @@ pub fn run(
                 }
             }
             let (mut done, mut idle_s) = (0, 0.0);
+            let force_zeroed = slab.clear_force;
             if rayon::current_num_threads() > 1 {
                 // One pool thread sweeps free rows while this one does the forcing, as
                 // many as it got through in the last step's forcing time; the rest of the
@@ -680,10 +681,8 @@ pub fn run(
                 }
                 formed_rows.clear();
                 formed_rows.resize(decomp.ny, false);
-                let g = slab.moments_force();
                 let (first, out) = pc.windows_mut(&decomp);
                 let mut next = crate::lbm::NextMoments {
-                    g,
                     out,
                     first_row: first,
                     done: &mut formed_rows,
@@ -710,7 +709,6 @@ pub fn run(
         if let Some(f) = slab.force_field.take() {
             // Every row was swept: the sweep zeroed the field where it was non-zero.
             force_buf = f;
-            force_zeroed = true;
         }
         if let Some(s) = slab.force_near.take() {
             near = s;

@@ -102,11 +102,10 @@ pub fn stream_collide_rows<C: Collision>(
 /// swept just before and after it in the same call, the cells of the spans of row y
 /// (`near`) except the first and last column (which pull from the halo, not filled yet)
 /// are written as [`crate::lbm::macroscopic::compute_rows_into`] would write them on the
-/// next step (the same sums in the same order, uniform force `g`): into `out` at row
-/// `first_row + y`, with `done[y]` set. One thread only (with more, nothing is formed).
+/// next step (the same sums in the same order, with the sweep's uniform force: the body
+/// force, which that pass adds as well): into `out` at row `first_row + y`, with `done[y]`
+/// set. One thread only (with more, nothing is formed).
 pub struct NextMoments<'a> {
-    /// Uniform body force of the next step's ρ/u* (lattice units).
-    pub g: [f64; 2],
     /// (ρ, u_x, u_y), row-major, `first_row` rows before the slab's.
     pub out: super::macroscopic::FieldsMut<'a>,
     /// Rows of `out` before interior row 0.
@@ -300,7 +299,7 @@ fn sweep<C: Collision, const FORCED: bool>(
                         let planes: [&[f64]; Q] = std::array::from_fn(|q| unsafe {
                             std::slice::from_raw_parts(p.dst[q] as *const f64, plane_len)
                         });
-                        next_moments_row(&planes, stride, nx, near, y - 1, nm);
+                        next_moments_row(&planes, stride, nx, g, near, y - 1, nm);
                     }
                 }
             }
@@ -310,11 +309,12 @@ fn sweep<C: Collision, const FORCED: bool>(
     }
 }
 
-/// [`NextMoments`] of interior row `y` from the destination planes.
+/// [`NextMoments`] of interior row `y` from the destination planes, uniform force `g`.
 fn next_moments_row(
     planes: &[&[f64]; Q],
     stride: usize,
     nx: usize,
+    g: [f64; 2],
     near: &RowSpans,
     y: usize,
     nm: &mut NextMoments<'_>,
@@ -328,7 +328,7 @@ fn next_moments_row(
     for &(a, b) in near.row(y) {
         let (a, b) = super::macroscopic::formed_cells(a, b, nx);
         if a < b {
-            super::macroscopic::row_span(planes, stride, nm.g, None, nx, y, a, b, r, ux, uy);
+            super::macroscopic::row_span(planes, stride, g, None, nx, y, a, b, r, ux, uy);
         }
     }
     nm.done[y] = true;
@@ -529,7 +529,6 @@ mod tests {
             .unwrap();
         for rows in [&[0, 1, 2, 3, 4, 5][..], &[6, 7, 8][..]] {
             let mut next = NextMoments {
-                g,
                 out: (&mut r, &mut u, &mut v),
                 first_row: first,
                 done: &mut done,
