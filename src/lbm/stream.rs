@@ -80,11 +80,7 @@ pub fn stream_collide_rows<C: Collision>(
             fy,
             near,
         } => {
-            let n = pops.nx() * pops.ny();
-            assert!(fx.len() == n && fy.len() == n, "force field size mismatch");
-            if let Some(s) = near {
-                assert_eq!(s.ny(), pops.ny(), "force field spans: row count mismatch");
-            }
+            check_field(pops, fx.len(), fy.len(), near);
             let field = FieldPtrs {
                 fx: fx.as_ptr() as *mut f64,
                 fy: fy.as_ptr() as *mut f64,
@@ -130,13 +126,7 @@ pub fn stream_collide_rows_clearing<C: Collision>(
     rows: Option<&[usize]>,
     next: Option<&mut NextMoments<'_>>,
 ) {
-    let n = pops.nx() * pops.ny();
-    assert!(fx.len() == n && fy.len() == n, "force field size mismatch");
-    assert_eq!(
-        near.ny(),
-        pops.ny(),
-        "force field spans: row count mismatch"
-    );
+    check_field(pops, fx.len(), fy.len(), Some(near));
     let field = FieldPtrs {
         fx: fx.as_mut_ptr(),
         fy: fy.as_mut_ptr(),
@@ -144,6 +134,16 @@ pub fn stream_collide_rows_clearing<C: Collision>(
         clear: true,
     };
     sweep_field(pops, op, uniform, field, rows, next);
+}
+
+/// Panics unless a force field of `nfx`, `nfy` values (and its spans) fits the slab's
+/// interior.
+fn check_field(pops: &Populations, nfx: usize, nfy: usize, near: Option<&RowSpans>) {
+    let n = pops.nx() * pops.ny();
+    assert!(nfx == n && nfy == n, "force field size mismatch");
+    if let Some(s) = near {
+        assert_eq!(s.ny(), pops.ny(), "force field spans: row count mismatch");
+    }
 }
 
 /// The sweep with a per-cell field: unforced kernel outside the spans if the uniform
