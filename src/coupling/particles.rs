@@ -880,6 +880,7 @@ impl ParticleCoupling {
         let mut out: Vec<Vec<f64>> = vec![Vec::new(); decomp.size];
         let mut lat: Vec<Vec2> = Vec::new();
         let mut phi: Vec<f64> = Vec::new();
+        let (mut rxs, mut vel) = (Vec::new(), Vec::new());
         for id in &self.local_ids {
             let p = self.world.particle(*id).expect("id from the store");
             let dest = self.owner_of(*id);
@@ -912,25 +913,20 @@ impl ParticleCoupling {
                 let ncols = i1 + 1 - i0;
                 phi.resize(ncols * (jtop - j0), 0.0);
                 crate::geometry::cell_areas(&lat, i0 as f64, j0 as f64, ncols, jtop - j0, &mut phi);
+                // r_x per column (the same bits as forming it per cell).
+                rxs.clear();
+                rxs.extend((i0..=i1).map(|i| i as f64 + 0.5 - xc.x));
                 for j in j0..j1 {
-                    let row = &phi[(j - j0) * ncols..(j - j0 + 1) * ncols];
-                    let (mut mx, mut my, mut l) = (0.0, 0.0, 0.0);
-                    for (i, &phi) in (i0..=i1).zip(row) {
-                        if phi == 0.0 {
-                            continue;
-                        }
-                        let c = (j - y0) * nx + i;
-                        let cw = c + self.halo * nx;
-                        let r2 = 2.0 * self.win_rho[cw];
-                        let (ux, uy) = (
-                            self.win_ux[cw] + force.0[c] / r2,
-                            self.win_uy[cw] + force.1[c] / r2,
-                        );
-                        let (rx, ry) = (i as f64 + 0.5 - xc.x, j as f64 + 0.5 - xc.y);
-                        mx += phi * ux;
-                        my += phi * uy;
-                        l += phi * (rx * uy - ry * ux);
-                    }
+                    let c = (j - y0) * nx + i0;
+                    let (cw, cols) = (c + self.halo * nx, c..c + ncols);
+                    let [mx, my, l] = crate::ibm::inside_row_sums(
+                        &phi[(j - j0) * ncols..(j - j0 + 1) * ncols],
+                        &self.win_rho[cw..],
+                        (&self.win_ux[cw..], &self.win_uy[cw..]),
+                        (&force.0[cols.clone()], &force.1[cols]),
+                        (&rxs, j as f64 + 0.5 - xc.y),
+                        &mut vel,
+                    );
                     out[dest].extend_from_slice(&[*id as f64, j as f64, mx, my, l]);
                 }
             }

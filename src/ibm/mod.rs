@@ -30,7 +30,7 @@ pub use forcing::{
 };
 pub use grid::{Grid, Rows, Slab};
 pub use kernel::{DeltaKernel, Stencil1, MAX_SUPPORT};
-pub use loads::{internal_fluid_load, particle_loads, HydroLoad, LatticeScales};
+pub use loads::{inside_row_sums, internal_fluid_load, particle_loads, HydroLoad, LatticeScales};
 pub use markers::{
     closed_curve_arc_lengths, retract_polygon_markers, MarkerSet, ParticleMarkers,
     RETRACTION_MITER_LIMIT,
