@@ -66,6 +66,11 @@ enum Cmd {
         /// Override a key of --case (repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
+        /// With --case: the coupled runs continue from this checkpoint of the case (e.g. a
+        /// resting pile) for `--steps` steps; the fluid-only runs start from rest (their
+        /// cost does not depend on the flow).
+        #[arg(long, value_name = "CHECKPOINT", requires = "case")]
+        restart: Option<PathBuf>,
         /// Cells along x.
         #[arg(long, default_value_t = 4000)]
         nx: usize,
@@ -142,10 +147,11 @@ fn main() -> ExitCode {
         Cmd::Bench {
             case: Some(path),
             set,
+            restart,
             steps,
             reps,
             ..
-        } => cmd_bench_case(&world, path, set, *steps, *reps).map(|()| 0),
+        } => cmd_bench_case(&world, path, set, restart.as_deref(), *steps, *reps).map(|()| 0),
         Cmd::Bench {
             case: None,
             nx,
@@ -471,18 +477,38 @@ fn cmd_bench(
 
 /// `bench --case`: the case's lattice with its fluid alone and with its particles, the
 /// same number of steps, alternating; prints both and their ratio, and the usual last line
-/// for the coupled run. Runs in a scratch directory that is removed afterwards.
+/// for the coupled run. Runs in a scratch directory that is removed afterwards. With
+/// `restart`, the coupled runs continue from that checkpoint for `steps` steps (a phase of
+/// the run later than its start, e.g. a resting pile whose DEM sub-cycles dominate).
 fn cmd_bench_case(
     world: &SimpleCommunicator,
     path: &std::path::Path,
     set: &[String],
+    restart: Option<&std::path::Path>,
     steps: u64,
     reps: usize,
 ) -> Result<()> {
     let mut case = config::load_file(path, set)?;
     let d = Derived::new(&case)?;
     let steps = if steps > 0 { steps } else { 200 };
-    case.time.end = steps as f64 * d.dt;
+    // The checkpoint's step (its lattice and particles are checked by the run itself).
+    let start = match restart {
+        Some(p) => {
+            polylbm::io::checkpoint::open_checkpoint(world, p)
+                .with_context(|| format!("bench --restart {}", p.display()))?
+                .0
+                .step
+        }
+        None => 0,
+    };
+    if let (Some(p), 0) = (restart, world.rank()) {
+        println!(
+            "coupled runs continue from {} (step {start}, t = {:.6e} s)",
+            p.display(),
+            start as f64 * d.dt
+        );
+    }
+    case.time.end = (start + steps) as f64 * d.dt;
     case.time.dt = None;
     case.output.fields = false;
     case.output.png_interval = 0.0;
@@ -498,14 +524,19 @@ fn cmd_bench_case(
     let mut fluid = case.clone();
     fluid.particles.clear();
     fluid.dem = None;
+    fluid.time.end = steps as f64 * d.dt;
     let tmp = std::env::temp_dir().join(format!("polylbm-bench-{}", std::process::id()));
-    let opts = RunOptions {
+    let fluid_opts = RunOptions {
         out: Some(tmp.clone()),
         restart: None,
     };
+    let opts = RunOptions {
+        out: Some(tmp.clone()),
+        restart: restart.map(|p| coupling::Restart::File(p.to_path_buf())),
+    };
     let (mut best_f, mut best_p) = (0.0f64, 0.0f64);
     for r in 0..reps.max(1) {
-        let alone = coupling::run(world, &fluid, &opts)?;
+        let alone = coupling::run(world, &fluid, &fluid_opts)?;
         let f = alone.mlups;
         let coupled = coupling::run(world, &case, &opts)?;
         let p = coupled.mlups;

@@ -253,6 +253,87 @@ density = 1500.0
     );
 }
 
+/// `polylbm bench --case … --restart CHECKPOINT` times the coupled runs from a later
+/// phase of the case: they continue from the checkpoint's step (the restarted run's
+/// particles.csv starts after it), the fluid-only runs from rest; a missing checkpoint is
+/// a one-line error naming it.
+#[test]
+fn bench_case_restarts_the_coupled_runs_from_a_checkpoint() {
+    let (o, out) = run_case_text(
+        "bench-restart-src",
+        TWO_PARTICLES,
+        &["checkpoint.at_end=true", "output.fields=false"],
+        1,
+    );
+    assert_ok(&o);
+    let ck = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.to_string_lossy().contains("checkpoint_"))
+        .expect("a checkpoint at the end");
+    let dir = scratch("bench-restart");
+    let case = dir.join("case.toml");
+    std::fs::write(&case, TWO_PARTICLES).unwrap();
+    let args = |ck: &str| {
+        vec![
+            "bench".to_string(),
+            "--case".into(),
+            case.to_str().unwrap().into(),
+            "--restart".into(),
+            ck.into(),
+            "--steps".into(),
+            "4".into(),
+            "--reps".into(),
+            "1".into(),
+        ]
+    };
+    let a = args(ck.to_str().unwrap());
+    let o = polylbm(&a.iter().map(|s| s.as_str()).collect::<Vec<_>>(), 1);
+    assert_ok(&o);
+    let text = String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
+    let step: u64 = ck
+        .file_stem()
+        .unwrap()
+        .to_str()
+        .unwrap()
+        .trim_start_matches("checkpoint_")
+        .parse()
+        .unwrap();
+    assert!(step > 0);
+    assert!(
+        text.contains(&format!("continue from {} (step {step},", ck.display())),
+        "{text}"
+    );
+    assert!(
+        text.contains("ratio=") && text.contains("(4 steps, best of 1)"),
+        "{text}"
+    );
+    // The checkpoint is really loaded: one of another lattice is refused.
+    std::fs::write(
+        &case,
+        TWO_PARTICLES.replace("lx = 0.006\n", "lx = 0.0064\n"),
+    )
+    .unwrap();
+    let a = args(ck.to_str().unwrap());
+    let o = polylbm(&a.iter().map(|s| s.as_str()).collect::<Vec<_>>(), 1);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("cannot restart") && err.contains("lattice"),
+        "{err}"
+    );
+    let missing = dir.join("no_such_checkpoint.h5");
+    let a = args(missing.to_str().unwrap());
+    let o = polylbm(&a.iter().map(|s| s.as_str()).collect::<Vec<_>>(), 1);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.lines()
+            .any(|l| l.contains("bench --restart") && l.contains("no_such_checkpoint.h5")),
+        "{err}"
+    );
+}
+
 /// `polylbm bench --case` times the case's lattice with its fluid alone and with its
 /// particles and prints both, their ratio and the usual last line.
 #[test]
