@@ -165,6 +165,8 @@ pub struct OverlapScratch {
     cr: Vec<Crossing>,
     qorder: Vec<u32>,
     spare: Vec<Vec<Vec2>>,
+    /// Side of each P vertex with respect to the wall line ([`clip_wall`]).
+    side: Vec<(i8, f64)>,
 }
 
 impl OverlapScratch {
@@ -240,6 +242,26 @@ fn finite_bbox(v: &[Vec2]) -> Option<(Vec2, Vec2)> {
     } else {
         Some((lo, hi))
     }
+}
+
+/// [`finite_bbox`] with compare-selects instead of `f64::min`/`max` (whose NaN fix-ups
+/// doubled the latency of the four chains): the same box for finite coordinates, up to
+/// the sign of a zero bound where +0 and −0 tie (no such tie arises from the local
+/// coordinates of [`load_local`] in practice: its first vertex is +0, and −0 needs a
+/// vertex at exactly −0 with the origin at +0).
+#[inline]
+fn select_bbox(v: &[Vec2]) -> Option<(Vec2, Vec2)> {
+    let first = v.first()?;
+    let (mut lo, mut hi) = (*first, *first);
+    let mut finite = true;
+    for p in v {
+        finite &= p.x.is_finite() & p.y.is_finite();
+        lo.x = if p.x < lo.x { p.x } else { lo.x };
+        lo.y = if p.y < lo.y { p.y } else { lo.y };
+        hi.x = if p.x > hi.x { p.x } else { hi.x };
+        hi.y = if p.y > hi.y { p.y } else { hi.y };
+    }
+    finite.then_some((lo, hi))
 }
 
 /// Canonical order of a pair: by length, then lexicographically by coordinates.
@@ -320,6 +342,19 @@ pub fn halfplane_overlaps_into(
     scratch: &mut OverlapScratch,
     out: &mut Vec<OverlapRegion>,
 ) {
+    halfplane_clip(a_world, point, outward_normal, scratch, out, false);
+}
+
+/// [`halfplane_overlaps_into`], with the general clipper instead of [`clip_wall`] when
+/// `general` (the reference of the property test).
+fn halfplane_clip(
+    a_world: &[Vec2],
+    point: Vec2,
+    outward_normal: Vec2,
+    scratch: &mut OverlapScratch,
+    out: &mut Vec<OverlapRegion>,
+    general: bool,
+) {
     scratch.recycle(out);
     if a_world.len() < 3 {
         return;
@@ -344,11 +379,19 @@ pub fn halfplane_overlaps_into(
     // beyond the polygon inside the solid. Counter-clockwise: along t = (−n_y, n_x) on the
     // wall line the solid (−n side) is on the left.
     let t = Vec2::new(-n.y, n.x);
-    let (lo, hi) = finite_bbox(&p).unwrap_or((Vec2::zeros(), Vec2::zeros()));
+    let (lo, hi) = select_bbox(&p).unwrap_or((Vec2::zeros(), Vec2::zeros()));
     let centre = 0.5 * (lo + hi);
     let wall = point - origin;
     let foot = centre - n * (centre - wall).dot(&n);
-    let r = p.iter().map(|v| (v - foot).norm()).fold(0.0, f64::max);
+    // max |v − foot| from one square root: √ is monotone and correctly rounded, so this is
+    // the same bits as the largest of the per-vertex norms (and half this function's time).
+    // The compare-select max is f64::max here (no NaN is larger, squares are never −0)
+    // without its NaN fix-ups, which doubled the latency of the chain.
+    let r = p
+        .iter()
+        .map(|v| (v - foot).norm_squared())
+        .fold(0.0, |m, d| if d > m { d } else { m })
+        .sqrt();
     let l = 2.0 * r + 1.0e-300_f64.max(r * 1e-3);
     q.clear();
     q.extend_from_slice(&[
@@ -357,7 +400,11 @@ pub fn halfplane_overlaps_into(
         foot + t * l - n * (2.0 * l),
         foot - t * l - n * (2.0 * l),
     ]);
-    clip(&p, &q, origin, false, scratch, out);
+    if general {
+        clip(&p, &q, origin, false, scratch, out);
+    } else {
+        clip_wall(&p, &q, origin, scratch, out);
+    }
     scratch.p = p;
     scratch.q = q;
 }
@@ -501,11 +548,8 @@ fn clip(
 ) {
     let n = p.len();
     let m = q.len();
-    let noise = NOISE_AREA * diag2(p).min(diag2(q));
     let mut cr = std::mem::take(&mut scratch.cr);
-    let mut qorder = std::mem::take(&mut scratch.qorder);
     cr.clear();
-    qorder.clear();
 
     let (qlo, qhi) = bbox_local(q);
     for i in 0..n {
@@ -559,6 +603,86 @@ fn clip(
         }
     }
 
+    link(p, q, origin, swapped, cr, scratch, out);
+}
+
+/// [`clip`] of P against the wall rectangle Q of [`halfplane_overlaps_into`], whose edge 0
+/// (Q[0] → Q[1]) lies on the wall line and whose other edges lie at least twice P's
+/// radius about the foot point away from every vertex of P, so no edge of P can reach them.
+/// Only edge 0 is tested then, with each P vertex's side of it found once (the general
+/// loop tests every P edge against all four edges and each vertex twice): the same
+/// crossings, in the same order, from the same predicates on the same values, so the same
+/// bits as [`clip`] (checked against it by a property test).
+fn clip_wall(
+    p: &[Vec2],
+    q: &[Vec2],
+    origin: Vec2,
+    scratch: &mut OverlapScratch,
+    out: &mut Vec<OverlapRegion>,
+) {
+    let n = p.len();
+    let mut cr = std::mem::take(&mut scratch.cr);
+    let mut side = std::mem::take(&mut scratch.side);
+    cr.clear();
+    let (qlo, qhi) = bbox_local(q);
+    let (b0, b1) = (q[0], q[1]);
+    side.clear();
+    side.extend(p.iter().map(|&a| side_wrt_perturbed(b0, b1, a)));
+    for i in 0..n {
+        let i1 = if i + 1 == n { 0 } else { i + 1 };
+        let ((r0, o0), (r1, o1)) = (side[i], side[i1]);
+        if r0 == r1 {
+            continue;
+        }
+        let (a0, a1) = (p[i], p[i1]);
+        let (elo, ehi) = (a0.inf(&a1), a0.sup(&a1));
+        if ehi.x < qlo.x || qhi.x < elo.x || ehi.y < qlo.y || qhi.y < elo.y {
+            continue;
+        }
+        if ehi.x < b0.x.min(b1.x)
+            || b0.x.max(b1.x) < elo.x
+            || ehi.y < b0.y.min(b1.y)
+            || b0.y.max(b1.y) < elo.y
+        {
+            continue;
+        }
+        let (s0, u0) = side_of_perturbed(a0, a1, b0);
+        let (s1, u1) = side_of_perturbed(a0, a1, b1);
+        if s0 == s1 {
+            continue;
+        }
+        let ta = param(o0, o1);
+        cr.push(Crossing {
+            i: i as u32,
+            j: 0,
+            ta,
+            tb: param(u0, u1),
+            point: a0 + (a1 - a0) * ta,
+            entry: r1 > 0,
+            visited: false,
+            qpos: 0,
+        });
+    }
+    scratch.side = side;
+    link(p, q, origin, false, cr, scratch, out);
+}
+
+/// Second half of [`clip`]: the crossings `cr` (grouped by P edge, ordered along each)
+/// linked into the overlap regions, or containment when there are none.
+fn link(
+    p: &[Vec2],
+    q: &[Vec2],
+    origin: Vec2,
+    swapped: bool,
+    mut cr: Vec<Crossing>,
+    scratch: &mut OverlapScratch,
+    out: &mut Vec<OverlapRegion>,
+) {
+    let n = p.len();
+    let m = q.len();
+    let noise = NOISE_AREA * diag2(p).min(diag2(q));
+    let mut qorder = std::mem::take(&mut scratch.qorder);
+    qorder.clear();
     let kcount = cr.len();
     if kcount == 0 {
         // No crossing: containment or disjoint.
@@ -740,6 +864,71 @@ mod tests {
             assert_eq!(r[0].area, 1.0);
             assert_eq!(r[0].grad, Vec2::zeros());
             assert!(r[0].crossings.is_empty());
+        }
+    }
+
+    /// Every field of two region lists, bit for bit.
+    fn same_bits(a: &[OverlapRegion], b: &[OverlapRegion]) -> Result<(), String> {
+        let bits = |r: &OverlapRegion| {
+            let mut v = vec![r.area, r.grad.x, r.grad.y, r.moment];
+            v.extend([
+                r.contact_point.x,
+                r.contact_point.y,
+                r.centroid.x,
+                r.centroid.y,
+            ]);
+            v.extend(r.crossings.iter().flat_map(|c| [c.x, c.y]));
+            v.into_iter().map(f64::to_bits).collect::<Vec<_>>()
+        };
+        if a.len() != b.len() {
+            return Err(format!("{} regions vs {}", a.len(), b.len()));
+        }
+        for (k, (x, y)) in a.iter().zip(b).enumerate() {
+            if bits(x) != bits(y) {
+                return Err(format!("region {k}: {x:?} vs {y:?}"));
+            }
+        }
+        Ok(())
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(3000))]
+        /// The wall clipper gives the general clipper's regions bit for bit: star-shaped
+        /// (often concave, several regions) polygons of 3–12 vertices at any angle, cut by
+        /// the four box walls and by oblique half-planes, shallow to fully embedded, with
+        /// vertices exactly on the wall line among them (radii on a coarse grid).
+        #[test]
+        fn wall_clipper_gives_the_general_clippers_bits(
+            nv in 3usize..13,
+            radii in proptest::collection::vec(0usize..5, 12),
+            theta in 0.0f64..std::f64::consts::TAU,
+            wall in 0usize..6,
+            depth in -0.2f64..1.2,
+            on_grid in proptest::bool::ANY,
+        ) {
+            let size = 1.0e-3;
+            let verts: Vec<Vec2> = (0..nv)
+                .map(|k| {
+                    let t = theta + k as f64 * std::f64::consts::TAU / nv as f64;
+                    let r = size * (0.4 + 0.15 * radii[k] as f64);
+                    let (x, y) = (0.0131 + r * t.cos(), 0.0047 + r * t.sin());
+                    if on_grid { v((x / 1e-4).round() * 1e-4, (y / 1e-4).round() * 1e-4) } else { v(x, y) }
+                })
+                .collect();
+            let normal = [v(0.0, 1.0), v(0.0, -1.0), v(1.0, 0.0), v(-1.0, 0.0), v(0.6, 0.8), v(-0.28, 0.96)][wall];
+            // The wall line at `depth` of the polygon's extent along −n (0: touching).
+            let (lo, hi) = verts.iter().map(|p| p.dot(&normal)).fold((f64::MAX, f64::MIN), |(a, b), d| (a.min(d), b.max(d)));
+            let mut point = normal * (lo + depth * (hi - lo));
+            if on_grid && wall < 4 {
+                point = v((point.x / 1e-4).round() * 1e-4, (point.y / 1e-4).round() * 1e-4);
+            }
+            let (mut s1, mut s2) = (OverlapScratch::new(), OverlapScratch::new());
+            let (mut fast, mut general) = (Vec::new(), Vec::new());
+            halfplane_clip(&verts, point, normal, &mut s1, &mut fast, false);
+            halfplane_clip(&verts, point, normal, &mut s2, &mut general, true);
+            if let Err(e) = same_bits(&fast, &general) {
+                return Err(proptest::test_runner::TestCaseError::fail(e));
+            }
         }
     }
 
