@@ -8,7 +8,8 @@ use i_overlay::core::fill_rule::FillRule;
 use i_overlay::core::overlay_rule::OverlayRule;
 use i_overlay::float::single::SingleFloatOverlay;
 use polylbm::geometry::{
-    halfplane_overlaps_into, polygon_overlaps, polygon_overlaps_into, OverlapScratch, Polygon, Vec2,
+    halfplane_overlaps_ccw_into, halfplane_overlaps_into, polygon_overlaps,
+    polygon_overlaps_ccw_into, polygon_overlaps_into, OverlapScratch, Polygon, Vec2,
 };
 use std::hint::black_box;
 
@@ -38,6 +39,15 @@ fn bench(c: &mut Criterion) {
             black_box(out.len())
         })
     });
+    c.bench_function(
+        "polylbm polygon_overlaps_ccw_into (10v concave pair, the DEM's call)",
+        |bch| {
+            bch.iter(|| {
+                polygon_overlaps_ccw_into(black_box(&a), black_box(&b), &mut scratch, &mut out);
+                black_box(out.len())
+            })
+        },
+    );
     c.bench_function("polylbm polygon_overlaps (allocating)", |bch| {
         bch.iter(|| black_box(polygon_overlaps(black_box(&a), black_box(&b))))
     });
@@ -56,6 +66,17 @@ fn bench(c: &mut Criterion) {
             black_box(out.len())
         })
     });
+    c.bench_function(
+        "polylbm halfplane_overlaps_ccw_into (10v concave, the DEM's call)",
+        |bch| {
+            let p = Vec2::new(0.0, 0.0196);
+            let n = Vec2::new(0.0, 1.0);
+            bch.iter(|| {
+                halfplane_overlaps_ccw_into(black_box(&a), p, n, &mut scratch, &mut out);
+                black_box(out.len())
+            })
+        },
+    );
     let sa: Vec<[f64; 2]> = a.iter().map(|p| [p.x, p.y]).collect();
     let sb: Vec<[f64; 2]> = b.iter().map(|p| [p.x, p.y]).collect();
     c.bench_function("i_overlay intersect (f64, default i32 grid)", |bch| {

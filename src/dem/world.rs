@@ -28,8 +28,8 @@ use crate::dem::friction::{
 use crate::dem::particle::{Particle, ParticleStore, Role, StoreError};
 use crate::dem::timestep::{critical_time_step, TimeStepEstimate, DEFAULT_SAFETY};
 use crate::geometry::{
-    halfplane_overlaps_into, polygon_overlaps_into, GeometryError, OverlapRegion, OverlapScratch,
-    Polygon, Vec2,
+    halfplane_overlaps_ccw_into, polygon_overlaps_ccw_into, GeometryError, OverlapRegion,
+    OverlapScratch, Polygon, Vec2,
 };
 
 /// The time-evolving part of one particle (see [`DemWorld::export_state`]).
@@ -1271,7 +1271,7 @@ impl DemWorld {
                 if dist > p.radius {
                     continue;
                 }
-                halfplane_overlaps_into(
+                halfplane_overlaps_ccw_into(
                     &p.world_vertices,
                     pt,
                     nrm,
@@ -1355,7 +1355,7 @@ impl DemWorld {
                 shifted = shifted_copy(&ps[j], shift);
                 &shifted
             };
-            polygon_overlaps_into(
+            polygon_overlaps_ccw_into(
                 &a.world_vertices,
                 &b.world_vertices,
                 &mut sc.overlap,

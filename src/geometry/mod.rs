@@ -31,7 +31,7 @@ pub type Vec2 = nalgebra::Vector2<f64>;
 
 pub use distance::{cell_areas, clip_half_plane, clipped_area_in_box, polygon_gap, shoelace_area};
 pub use overlap::{
-    halfplane_overlaps, halfplane_overlaps_into, polygon_overlaps, polygon_overlaps_into,
-    OverlapRegion, OverlapScratch,
+    halfplane_overlaps, halfplane_overlaps_ccw_into, halfplane_overlaps_into, polygon_overlaps,
+    polygon_overlaps_ccw_into, polygon_overlaps_into, OverlapRegion, OverlapScratch,
 };
 pub use polygon::{body_to_world, world_to_body, Aabb, GeometryError, Marker, Polygon};

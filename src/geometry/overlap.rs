@@ -224,44 +224,40 @@ pub fn halfplane_overlaps(
 }
 
 /// Bounding box of a slice; `None` if empty or any coordinate is non-finite.
+///
+/// Compare-selects instead of `f64::min`/`max`, whose NaN fix-ups doubled the latency of
+/// the four chains (NaN is excluded here anyway). The same box up to the sign of a zero
+/// bound where +0 and −0 tie, which no comparison sees; the one caller that uses the box's
+/// values, [`halfplane_overlaps_into`] (its centre), gets local coordinates whose first
+/// vertex is +0 and −0 only from a vertex at exactly −0 with the origin at +0.
 #[inline]
 fn finite_bbox(v: &[Vec2]) -> Option<(Vec2, Vec2)> {
-    let mut lo = Vec2::new(f64::INFINITY, f64::INFINITY);
-    let mut hi = Vec2::new(f64::NEG_INFINITY, f64::NEG_INFINITY);
-    for p in v {
-        if !(p.x.is_finite() && p.y.is_finite()) {
-            return None;
-        }
-        lo.x = lo.x.min(p.x);
-        lo.y = lo.y.min(p.y);
-        hi.x = hi.x.max(p.x);
-        hi.y = hi.y.max(p.y);
-    }
-    if v.is_empty() {
-        None
-    } else {
-        Some((lo, hi))
-    }
-}
-
-/// [`finite_bbox`] with compare-selects instead of `f64::min`/`max` (whose NaN fix-ups
-/// doubled the latency of the four chains): the same box for finite coordinates, up to
-/// the sign of a zero bound where +0 and −0 tie (no such tie arises from the local
-/// coordinates of [`load_local`] in practice: its first vertex is +0, and −0 needs a
-/// vertex at exactly −0 with the origin at +0).
-#[inline]
-fn select_bbox(v: &[Vec2]) -> Option<(Vec2, Vec2)> {
     let first = v.first()?;
     let (mut lo, mut hi) = (*first, *first);
     let mut finite = true;
     for p in v {
         finite &= p.x.is_finite() & p.y.is_finite();
-        lo.x = if p.x < lo.x { p.x } else { lo.x };
-        lo.y = if p.y < lo.y { p.y } else { lo.y };
-        hi.x = if p.x > hi.x { p.x } else { hi.x };
-        hi.y = if p.y > hi.y { p.y } else { hi.y };
+        (lo, hi) = (select_min(lo, *p), select_max(hi, *p));
     }
     finite.then_some((lo, hi))
+}
+
+/// Component-wise minimum by compare-select (the first operand on ties and NaN).
+#[inline]
+fn select_min(a: Vec2, b: Vec2) -> Vec2 {
+    Vec2::new(
+        if b.x < a.x { b.x } else { a.x },
+        if b.y < a.y { b.y } else { a.y },
+    )
+}
+
+/// Component-wise maximum by compare-select (the first operand on ties and NaN).
+#[inline]
+fn select_max(a: Vec2, b: Vec2) -> Vec2 {
+    Vec2::new(
+        if b.x > a.x { b.x } else { a.x },
+        if b.y > a.y { b.y } else { a.y },
+    )
 }
 
 /// Canonical order of a pair: by length, then lexicographically by coordinates.
@@ -283,18 +279,41 @@ fn canonical_cmp(a: &[Vec2], b: &[Vec2]) -> Ordering {
     Ordering::Equal
 }
 
-/// Copies `src − origin` into `dst`, counter-clockwise (reversing a clockwise input).
-fn load_local(src: &[Vec2], origin: Vec2, dst: &mut Vec<Vec2>) {
+/// Copies `src − origin` into `dst`, counter-clockwise (reversing a clockwise input);
+/// `Orientation::Ccw` trusts the caller and skips the test (debug builds still check it).
+fn load_local(src: &[Vec2], origin: Vec2, dst: &mut Vec<Vec2>, known: Orientation) {
     dst.clear();
     dst.extend(src.iter().map(|p| p - origin));
-    let n = dst.len();
-    let mut a2 = 0.0;
-    for k in 0..n {
-        a2 += cross(dst[k], dst[(k + 1) % n]);
+    if known == Orientation::Ccw {
+        debug_assert!(
+            shoelace2(dst) > 0.0,
+            "polygon declared counter-clockwise is not"
+        );
+        return;
     }
-    if a2 < 0.0 {
+    if shoelace2(dst) < 0.0 {
         dst.reverse();
     }
+}
+
+/// Twice the signed area of `v` (shoelace, in vertex order).
+#[inline]
+fn shoelace2(v: &[Vec2]) -> f64 {
+    let n = v.len();
+    let mut a2 = 0.0;
+    for k in 0..n {
+        a2 += cross(v[k], v[(k + 1) % n]);
+    }
+    a2
+}
+
+/// What a caller knows of its polygons' vertex order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Orientation {
+    /// Either order: tested (the shoelace sum) and reversed when clockwise.
+    Any,
+    /// Counter-clockwise with positive area.
+    Ccw,
 }
 
 /// [`polygon_overlaps`] writing into `out` (cleared first) with a reusable scratch space.
@@ -303,6 +322,30 @@ pub fn polygon_overlaps_into(
     b_world: &[Vec2],
     scratch: &mut OverlapScratch,
     out: &mut Vec<OverlapRegion>,
+) {
+    polygon_clip(a_world, b_world, scratch, out, Orientation::Any);
+}
+
+/// [`polygon_overlaps_into`] for polygons known to be counter-clockwise with positive area,
+/// as [`crate::dem::Particle::world_vertices`] always are (a rotation and a translation of
+/// the validated, counter-clockwise body frame): skips the orientation test, whose serial
+/// shoelace sums were a fifth of a pair's time. The same result whenever that holds
+/// (debug builds check it).
+pub fn polygon_overlaps_ccw_into(
+    a_world: &[Vec2],
+    b_world: &[Vec2],
+    scratch: &mut OverlapScratch,
+    out: &mut Vec<OverlapRegion>,
+) {
+    polygon_clip(a_world, b_world, scratch, out, Orientation::Ccw);
+}
+
+fn polygon_clip(
+    a_world: &[Vec2],
+    b_world: &[Vec2],
+    scratch: &mut OverlapScratch,
+    out: &mut Vec<OverlapRegion>,
+    known: Orientation,
 ) {
     scratch.recycle(out);
     if a_world.len() < 3 || b_world.len() < 3 {
@@ -322,8 +365,8 @@ pub fn polygon_overlaps_into(
     let origin = pw[0];
     let mut p = std::mem::take(&mut scratch.p);
     let mut q = std::mem::take(&mut scratch.q);
-    load_local(pw, origin, &mut p);
-    load_local(qw, origin, &mut q);
+    load_local(pw, origin, &mut p, known);
+    load_local(qw, origin, &mut q, known);
     if order == Ordering::Equal {
         let noise = NOISE_AREA * diag2(&p);
         push_whole(&p, origin, noise, scratch, out);
@@ -342,7 +385,35 @@ pub fn halfplane_overlaps_into(
     scratch: &mut OverlapScratch,
     out: &mut Vec<OverlapRegion>,
 ) {
-    halfplane_clip(a_world, point, outward_normal, scratch, out, false);
+    halfplane_clip(
+        a_world,
+        point,
+        outward_normal,
+        scratch,
+        out,
+        false,
+        Orientation::Any,
+    );
+}
+
+/// [`halfplane_overlaps_into`] for a polygon known to be counter-clockwise with positive
+/// area (see [`polygon_overlaps_ccw_into`]).
+pub fn halfplane_overlaps_ccw_into(
+    a_world: &[Vec2],
+    point: Vec2,
+    outward_normal: Vec2,
+    scratch: &mut OverlapScratch,
+    out: &mut Vec<OverlapRegion>,
+) {
+    halfplane_clip(
+        a_world,
+        point,
+        outward_normal,
+        scratch,
+        out,
+        false,
+        Orientation::Ccw,
+    );
 }
 
 /// [`halfplane_overlaps_into`], with the general clipper instead of [`clip_wall`] when
@@ -354,6 +425,7 @@ fn halfplane_clip(
     scratch: &mut OverlapScratch,
     out: &mut Vec<OverlapRegion>,
     general: bool,
+    known: Orientation,
 ) {
     scratch.recycle(out);
     if a_world.len() < 3 {
@@ -374,12 +446,12 @@ fn halfplane_clip(
     let origin = a_world[0];
     let mut p = std::mem::take(&mut scratch.p);
     let mut q = std::mem::take(&mut scratch.q);
-    load_local(a_world, origin, &mut p);
+    load_local(a_world, origin, &mut p, known);
     // The wall as a large rectangle: one side on the wall line near the polygon, the rest far
     // beyond the polygon inside the solid. Counter-clockwise: along t = (−n_y, n_x) on the
     // wall line the solid (−n side) is on the left.
     let t = Vec2::new(-n.y, n.x);
-    let (lo, hi) = select_bbox(&p).unwrap_or((Vec2::zeros(), Vec2::zeros()));
+    let (lo, hi) = finite_bbox(&p).unwrap_or((Vec2::zeros(), Vec2::zeros()));
     let centre = 0.5 * (lo + hi);
     let wall = point - origin;
     let foot = centre - n * (centre - wall).dot(&n);
@@ -555,7 +627,7 @@ fn clip(
     for i in 0..n {
         let a0 = p[i];
         let a1 = p[(i + 1) % n];
-        let (elo, ehi) = (a0.inf(&a1), a0.sup(&a1));
+        let (elo, ehi) = (select_min(a0, a1), select_max(a0, a1));
         if ehi.x < qlo.x || qhi.x < elo.x || ehi.y < qlo.y || qhi.y < elo.y {
             continue;
         }
@@ -635,7 +707,7 @@ fn clip_wall(
             continue;
         }
         let (a0, a1) = (p[i], p[i1]);
-        let (elo, ehi) = (a0.inf(&a1), a0.sup(&a1));
+        let (elo, ehi) = (select_min(a0, a1), select_max(a0, a1));
         if ehi.x < qlo.x || qhi.x < elo.x || ehi.y < qlo.y || qhi.y < elo.y {
             continue;
         }
@@ -818,8 +890,8 @@ fn bbox_local(v: &[Vec2]) -> (Vec2, Vec2) {
     let mut lo = v[0];
     let mut hi = v[0];
     for p in &v[1..] {
-        lo = lo.inf(p);
-        hi = hi.sup(p);
+        lo = select_min(lo, *p);
+        hi = select_max(hi, *p);
     }
     (lo, hi)
 }
@@ -924,10 +996,18 @@ mod tests {
             }
             let (mut s1, mut s2) = (OverlapScratch::new(), OverlapScratch::new());
             let (mut fast, mut general) = (Vec::new(), Vec::new());
-            halfplane_clip(&verts, point, normal, &mut s1, &mut fast, false);
-            halfplane_clip(&verts, point, normal, &mut s2, &mut general, true);
+            halfplane_clip(&verts, point, normal, &mut s1, &mut fast, false, Orientation::Any);
+            halfplane_clip(&verts, point, normal, &mut s2, &mut general, true, Orientation::Any);
             if let Err(e) = same_bits(&fast, &general) {
                 return Err(proptest::test_runner::TestCaseError::fail(e));
+            }
+            if !on_grid {
+                // Off the grid the star is counter-clockwise with positive area: declaring
+                // so (the DEM's entry point) changes nothing.
+                halfplane_clip(&verts, point, normal, &mut s1, &mut fast, false, Orientation::Ccw);
+                if let Err(e) = same_bits(&fast, &general) {
+                    return Err(proptest::test_runner::TestCaseError::fail(format!("ccw: {e}")));
+                }
             }
         }
     }
