@@ -136,6 +136,34 @@ impl ContactHistory {
         }
     }
 
+    /// [`get`](Self::get) for lookups made in increasing key order, as one force evaluation
+    /// makes them (walls by particle id and side, then pairs in broad-phase order):
+    /// `cursor` (0 before the first lookup of a pass) moves past the smaller keys, so each
+    /// lookup costs a search over the distance from the last one instead of a binary search
+    /// of the whole history (2 % of a resting pile's run, profiled). A key below the last one looked up falls back to the
+    /// binary search; the result is always that of `get`.
+    pub fn get_in_order(&self, key: (u64, u64), cursor: &mut usize) -> &[ContactState] {
+        let mut c = (*cursor).min(self.keys.len());
+        if c > 0 && self.keys[c - 1] >= key {
+            return self.get(key);
+        }
+        // Galloping from the cursor: O(log distance), so a sparse pass (the sub-cycles of a
+        // few touching particles in a large history) is no slower than binary searches.
+        let mut step = 1;
+        while c + step < self.keys.len() && self.keys[c + step] < key {
+            c += step;
+            step *= 2;
+        }
+        let end = (c + step + 1).min(self.keys.len());
+        c += self.keys[c..end].partition_point(|k| *k < key);
+        *cursor = c;
+        if c < self.keys.len() && self.keys[c] == key {
+            self.at(c)
+        } else {
+            &[]
+        }
+    }
+
     /// Append the states of a pair; keys must be pushed in increasing order (the broad phase
     /// order) or the history is re-sorted by [`ContactHistory::finish`].
     pub fn push(&mut self, key: (u64, u64), states: Vec<ContactState>) {
@@ -359,6 +387,77 @@ pub fn torque_of(f: Vec2, x: Vec2, c: Vec2) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn lookups_in_order_give_what_get_gives() {
+        let mut h = ContactHistory::new();
+        let keys = [
+            (1, 2),
+            (1, 5),
+            (2, 3),
+            (4, WALL_KEY_BASE),
+            (4, WALL_KEY_BASE + 2),
+        ];
+        for (k, key) in keys.iter().enumerate() {
+            h.push(*key, vec![state(k as f64 + 1.0); k % 2 + 1]);
+        }
+        // Increasing passes with misses before, between and after the stored keys, one
+        // that repeats a key, and one that goes back (the binary-search fallback).
+        let passes: [&[(u64, u64)]; 4] = [
+            &[
+                (0, 9),
+                (1, 2),
+                (1, 3),
+                (1, 5),
+                (2, 3),
+                (3, 1),
+                (4, WALL_KEY_BASE + 2),
+                (9, 9),
+            ],
+            &[(1, 5), (1, 5), (4, WALL_KEY_BASE)],
+            &[(2, 3), (1, 2), (1, 5), (0, 1), (4, WALL_KEY_BASE + 2)],
+            &[(9, 9), (1, 2)],
+        ];
+        for pass in passes {
+            let mut cursor = 0;
+            for key in pass {
+                assert_eq!(h.get_in_order(*key, &mut cursor), h.get(*key), "{key:?}");
+            }
+        }
+        assert!(ContactHistory::new()
+            .get_in_order((1, 2), &mut 0)
+            .is_empty());
+        // A larger history (every third pair of 0..40²) and sorted random subsets of all
+        // keys, sparse and dense (the galloping search), plus an unsorted pass.
+        let mut h = ContactHistory::new();
+        for a in 0..40u64 {
+            for b in a + 1..40 {
+                if (a * 40 + b) % 3 == 0 {
+                    h.push((a, b), vec![state((a * 40 + b) as f64)]);
+                }
+            }
+        }
+        let mut x = 12345u64;
+        let mut next = || {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            x >> 33
+        };
+        for density in [1, 5, 50, 400] {
+            let mut pass: Vec<(u64, u64)> = (0..40u64)
+                .flat_map(|a| (a + 1..41).map(move |b| (a, b)))
+                .collect();
+            pass.retain(|_| next() % density == 0);
+            if density == 400 {
+                pass.reverse();
+            }
+            let mut cursor = 0;
+            for key in &pass {
+                assert_eq!(h.get_in_order(*key, &mut cursor), h.get(*key), "{key:?}");
+            }
+        }
+    }
 
     fn state(x: f64) -> ContactState {
         ContactState {

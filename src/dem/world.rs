@@ -1256,6 +1256,8 @@ impl DemWorld {
         new_pairs.clear();
         let walls = self.settings.walls;
         let mask = self.mask.as_deref();
+        // Both loops look their histories up in increasing key order.
+        let (mut wall_cursor, mut pair_cursor) = (0, 0);
         // During the sub-cycles only the selected (flagged, mobile) particles, in id order.
         for &i in self.sel.as_deref().unwrap_or(order) {
             let p = &ps[i];
@@ -1283,7 +1285,8 @@ impl DemWorld {
                     continue;
                 }
                 let key = (p.id, WALL_KEY_BASE + side.index());
-                let old = self.remapped(self.wall_history.get(key), p.pos);
+                let old =
+                    self.remapped(self.wall_history.get_in_order(key, &mut wall_cursor), p.pos);
                 let mut sink = |c: RegionContribution| {
                     acc[i].force += c.force_a;
                     acc[i].torque += c.torque_a;
@@ -1366,7 +1369,7 @@ impl DemWorld {
                 continue;
             }
             let key = (a.id, b.id);
-            let old = self.remapped(self.pair_history.get(key), a.pos);
+            let old = self.remapped(self.pair_history.get_in_order(key, &mut pair_cursor), a.pos);
             let mut fa = Vec2::zeros();
             let mut ta = 0.0;
             let mut fb = Vec2::zeros();
