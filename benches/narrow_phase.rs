@@ -48,6 +48,22 @@ fn bench(c: &mut Criterion) {
             })
         },
     );
+    // A resting pile's contact: two 10-gons of radius 1 mm pressed 10 µm into each other
+    // (a small overlap box: the culled crossing search tests a few edge pairs).
+    let ga = Polygon::regular(10, 1.0e-3, 0.1).unwrap();
+    let gb = Polygon::regular(10, 1.0e-3, 0.4).unwrap();
+    let sa_ = ga.world_vertices(Vec2::new(0.010, 0.020), 0.0);
+    let sb_ = gb.world_vertices(Vec2::new(0.010 + 1.895e-3, 0.0201), 0.0);
+    assert!(!polygon_overlaps(&sa_, &sb_).is_empty());
+    c.bench_function(
+        "polylbm polygon_overlaps_ccw_into (10-gons, shallow contact)",
+        |bch| {
+            bch.iter(|| {
+                polygon_overlaps_ccw_into(black_box(&sa_), black_box(&sb_), &mut scratch, &mut out);
+                black_box(out.len())
+            })
+        },
+    );
     c.bench_function("polylbm polygon_overlaps (allocating)", |bch| {
         bch.iter(|| black_box(polygon_overlaps(black_box(&a), black_box(&b))))
     });

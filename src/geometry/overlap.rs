@@ -167,6 +167,8 @@ pub struct OverlapScratch {
     spare: Vec<Vec<Vec2>>,
     /// Side of each P vertex with respect to the wall line ([`clip_wall`]).
     side: Vec<(i8, f64)>,
+    /// Q edges meeting the overlap of the boxes, with their boxes ([`clip`]).
+    qedges: Vec<(u32, Vec2, Vec2)>,
 }
 
 impl OverlapScratch {
@@ -610,6 +612,14 @@ fn before_on_q(c1: &Crossing, c2: &Crossing, p: &[Vec2], q: &[Vec2]) -> bool {
 
 /// Core clipper on local coordinates (both counter-clockwise); Q is the perturbed polygon.
 /// Regions are reported from a's point of view: if `swapped`, a is Q.
+///
+/// Only the edges whose boxes meet the overlap O of the two polygons' boxes are tested
+/// against each other: a crossing point lies on both edges, so in both polygons' boxes,
+/// so in O and in each edge's box, and (the predicates being exact, the perturbation
+/// infinitesimal) no pair outside that set can cross. The pairs kept are tested in the
+/// all-pairs order (P edges ascending, Q edges ascending), so the crossings and their
+/// order are the all-pairs loop's (a property test compares the two bit for bit). For a
+/// shallow contact of two 10-gons that is a few pairs instead of a hundred.
 fn clip(
     p: &[Vec2],
     q: &[Vec2],
@@ -621,13 +631,105 @@ fn clip(
     let n = p.len();
     let m = q.len();
     let mut cr = std::mem::take(&mut scratch.cr);
+    let mut qe = std::mem::take(&mut scratch.qedges);
     cr.clear();
+    qe.clear();
+    let ((plo, phi), (qlo, qhi)) = (bbox_local(p), bbox_local(q));
+    let (olo, ohi) = (select_max(plo, qlo), select_min(phi, qhi));
+    let meets_o =
+        |lo: Vec2, hi: Vec2| !(hi.x < olo.x || ohi.x < lo.x || hi.y < olo.y || ohi.y < lo.y);
+    for j in 0..m {
+        let (b0, b1) = (q[j], q[if j + 1 == m { 0 } else { j + 1 }]);
+        let (lo, hi) = (select_min(b0, b1), select_max(b0, b1));
+        if meets_o(lo, hi) {
+            qe.push((j as u32, lo, hi));
+        }
+    }
+    if !qe.is_empty() {
+        for i in 0..n {
+            let (a0, a1) = (p[i], p[if i + 1 == n { 0 } else { i + 1 }]);
+            let (elo, ehi) = (select_min(a0, a1), select_max(a0, a1));
+            if !meets_o(elo, ehi) {
+                continue;
+            }
+            let group_start = cr.len();
+            for &(j, lo, hi) in &qe {
+                if ehi.x < lo.x || hi.x < elo.x || ehi.y < lo.y || hi.y < elo.y {
+                    continue;
+                }
+                let j = j as usize;
+                let (b0, b1) = (q[j], q[if j + 1 == m { 0 } else { j + 1 }]);
+                try_crossing(&mut cr, group_start, (i, a0, a1), (j, b0, b1), p, q);
+            }
+        }
+    }
+    scratch.qedges = qe;
+    link(p, q, origin, swapped, cr, scratch, out);
+}
 
+/// The crossing of P edge `i` (a0 → a1) with Q edge `j` (b0 → b1), if they cross, inserted
+/// into edge i's group of `cr` (from `group_start`) in order along the edge.
+#[inline(always)]
+fn try_crossing(
+    cr: &mut Vec<Crossing>,
+    group_start: usize,
+    (i, a0, a1): (usize, Vec2, Vec2),
+    (j, b0, b1): (usize, Vec2, Vec2),
+    p: &[Vec2],
+    q: &[Vec2],
+) {
+    let (s0, u0) = side_of_perturbed(a0, a1, b0);
+    let (s1, u1) = side_of_perturbed(a0, a1, b1);
+    if s0 == s1 {
+        return;
+    }
+    let (r0, o0) = side_wrt_perturbed(b0, b1, a0);
+    let (r1, o1) = side_wrt_perturbed(b0, b1, a1);
+    if r0 == r1 {
+        return;
+    }
+    let ta = param(o0, o1);
+    let tb = param(u0, u1);
+    cr.push(Crossing {
+        i: i as u32,
+        j: j as u32,
+        ta,
+        tb,
+        point: a0 + (a1 - a0) * ta,
+        entry: r1 > 0,
+        visited: false,
+        qpos: 0,
+    });
+    // Insertion into this P edge's group, ordered along the edge (by swaps: a crossing
+    // built on the stack and copied twice stalled on store forwarding, the largest single
+    // cost of a resting pile's contacts).
+    let mut k = cr.len() - 1;
+    while k > group_start && before_on_p(&cr[k], &cr[k - 1], p, q) {
+        cr.swap(k, k - 1);
+        k -= 1;
+    }
+}
+
+/// The all-pairs crossing search [`clip`] replaced (every P edge against Q's box, then
+/// against every Q edge): the reference of its property test.
+#[cfg(test)]
+fn clip_all_pairs(
+    p: &[Vec2],
+    q: &[Vec2],
+    origin: Vec2,
+    swapped: bool,
+    scratch: &mut OverlapScratch,
+    out: &mut Vec<OverlapRegion>,
+) {
+    let n = p.len();
+    let m = q.len();
+    let mut cr = std::mem::take(&mut scratch.cr);
+    cr.clear();
     let (qlo, qhi) = bbox_local(q);
     for i in 0..n {
         let a0 = p[i];
         let a1 = p[(i + 1) % n];
-        let (elo, ehi) = (select_min(a0, a1), select_max(a0, a1));
+        let (elo, ehi) = (a0.inf(&a1), a0.sup(&a1));
         if ehi.x < qlo.x || qhi.x < elo.x || ehi.y < qlo.y || qhi.y < elo.y {
             continue;
         }
@@ -642,39 +744,9 @@ fn clip(
             {
                 continue;
             }
-            let (s0, u0) = side_of_perturbed(a0, a1, b0);
-            let (s1, u1) = side_of_perturbed(a0, a1, b1);
-            if s0 == s1 {
-                continue;
-            }
-            let (r0, o0) = side_wrt_perturbed(b0, b1, a0);
-            let (r1, o1) = side_wrt_perturbed(b0, b1, a1);
-            if r0 == r1 {
-                continue;
-            }
-            let ta = param(o0, o1);
-            let tb = param(u0, u1);
-            cr.push(Crossing {
-                i: i as u32,
-                j: j as u32,
-                ta,
-                tb,
-                point: a0 + (a1 - a0) * ta,
-                entry: r1 > 0,
-                visited: false,
-                qpos: 0,
-            });
-            // Insertion into this P edge's group, ordered along the edge (by swaps: a
-            // crossing built on the stack and copied twice stalled on store forwarding,
-            // the largest single cost of a resting pile's contacts).
-            let mut k = cr.len() - 1;
-            while k > group_start && before_on_p(&cr[k], &cr[k - 1], p, q) {
-                cr.swap(k, k - 1);
-                k -= 1;
-            }
+            try_crossing(&mut cr, group_start, (i, a0, a1), (j, b0, b1), p, q);
         }
     }
-
     link(p, q, origin, swapped, cr, scratch, out);
 }
 
@@ -1008,6 +1080,58 @@ mod tests {
                 if let Err(e) = same_bits(&fast, &general) {
                     return Err(proptest::test_runner::TestCaseError::fail(format!("ccw: {e}")));
                 }
+            }
+        }
+    }
+
+    /// A star-shaped polygon (concave when the radii differ), counter-clockwise.
+    fn star(nv: usize, radii: &[usize], theta: f64, c: Vec2, grid: bool) -> Vec<Vec2> {
+        (0..nv)
+            .map(|k| {
+                let t = theta + k as f64 * std::f64::consts::TAU / nv as f64;
+                let r = 1.0e-3 * (0.4 + 0.15 * radii[k] as f64);
+                let (x, y) = (c.x + r * t.cos(), c.y + r * t.sin());
+                if grid {
+                    v((x / 1e-4).round() * 1e-4, (y / 1e-4).round() * 1e-4)
+                } else {
+                    v(x, y)
+                }
+            })
+            .collect()
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(3000))]
+        /// The culled crossing search gives the all-pairs search's regions bit for bit:
+        /// two stars of 3–12 vertices (concave, so often several regions) at any angles
+        /// and offsets from deep overlap to apart, on a coarse grid half of the time
+        /// (shared vertices, vertices on edges, collinear edges: the perturbed cases).
+        #[test]
+        fn culled_clipper_gives_the_all_pairs_bits(
+            (na, nb) in (3usize..13, 3usize..13),
+            ra in proptest::collection::vec(0usize..5, 12),
+            rb in proptest::collection::vec(0usize..5, 12),
+            (ta, tb) in (0.0f64..std::f64::consts::TAU, 0.0f64..std::f64::consts::TAU),
+            (dx, dy) in (-2.2e-3f64..2.2e-3, -2.2e-3f64..2.2e-3),
+            grid in proptest::bool::ANY,
+        ) {
+            let a = star(na, &ra, ta, v(0.0131, 0.0047), grid);
+            let b = star(nb, &rb, tb, v(0.0131 + dx, 0.0047 + dy), grid);
+            // The clipper's own preparation: local coordinates, counter-clockwise.
+            let origin = a[0];
+            let (mut p, mut q) = (Vec::new(), Vec::new());
+            load_local(&a, origin, &mut p, Orientation::Any);
+            load_local(&b, origin, &mut q, Orientation::Any);
+            let (mut s1, mut s2) = (OverlapScratch::new(), OverlapScratch::new());
+            let (mut culled, mut all) = (Vec::new(), Vec::new());
+            for swapped in [false, true] {
+                clip(&p, &q, origin, swapped, &mut s1, &mut culled);
+                clip_all_pairs(&p, &q, origin, swapped, &mut s2, &mut all);
+                if let Err(e) = same_bits(&culled, &all) {
+                    return Err(proptest::test_runner::TestCaseError::fail(e));
+                }
+                s1.recycle(&mut culled);
+                s2.recycle(&mut all);
             }
         }
     }
