@@ -64,7 +64,13 @@ fn colliding_particles_are_bit_identical_on_1_2_3_ranks_and_threads() {
 }
 
 fn check_fails(text: &str, needle: &str) {
-    let dir = scratch(&format!("pbad-{}", text.len()));
+    // One scratch directory per call: named after the text's length, two tests whose
+    // edits kept the length (0.0044 → 0.0025, 0.0016 → 0.0005) shared one and, run in
+    // parallel, checked each other's case file (a CI failure: "expected `particles 1 and
+    // 2 overlap` in: … particle 1 reaches outside the domain").
+    static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let k = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let dir = scratch(&format!("pbad-{k}"));
     let case = dir.join("case.toml");
     std::fs::write(&case, text).unwrap();
     let o = polylbm(&["check", case.to_str().unwrap()], 1);
