@@ -405,15 +405,17 @@ iterations = 1               # direct forcing, as the paper
 internal_fluid = true
 
 [dem]
-# Hertz-type law of the paper (Eq. 5), F_n = k_n A^½ d, k_n in N/m³ per unit depth. The DKT
-# value 1e7 is too soft for a pile of these heavy particles: the buoyant weights are
-# W = 0.02-0.07 N/m (≈ 0.05 for a 2 mm particle), and a 90° corner carrying W on a face of
-# another particle sinks sqrt(W/(2 k_n)) = 5e-5 m (2.5 % of the size) with k_n = 1e7; at the
-# bottom of the pile, under two or three others, more. k_n = 1e8 N/m³ brings a corner
-# carrying one W to 1.6e-5 m (0.8 %), a 50° tip to 3e-5 m (1.4 %); face-on-face contacts
-# sink < 1e-6 m. polylbm check gives n_sub ≈ 450 DEM sub-steps per LBM step.
+# Hertz-type law of the paper (Eq. 5), F_n = k_n A^½ d, k_n in N/m³ per unit depth, with the
+# DKT case's k_n = 1e7 (the issue: "other parameters as the DKT case"). The buoyant weights
+# are W = 0.02-0.07 N/m (≈ 0.05 for a 2 mm particle): a 90° corner carrying W on a face of
+# another particle sinks sqrt(W/(2 k_n)) = 5e-5 m (2.5 % of the size), more at the bottom of
+# the pile. The overlap areas stay small: the largest of the run is 1-2 % of the smaller
+# area, at a wall landing (t ≈ 0.39 s; `--set limits.max_overlap=0.02` ends normally, 0.01
+# stops there), against the 5 % allowed. polylbm check gives n_sub = 46 DEM sub-steps per
+# LBM step. (Until 2026-12-13 this case used k_n = 1e8 for shallower corners: n_sub = 453,
+# and the resting pile's DEM took 4 times the fluid's time per step.)
 contact_law = "hertz"
-kn = 1.0e8                   # N/m³ (per unit depth)
+kn = 1.0e7                   # N/m³ (per unit depth), as the DKT case
 kt = 1.0e6                   # N/m² tangential spring (per unit depth)
 friction = 0.5               # Coulomb μ (not given by the paper): lets the pile come to rest
 restitution = 0.3            # dissipative collisions (not given by the paper): idem
