@@ -688,13 +688,37 @@ fn try_crossing(
     if r0 == r1 {
         return;
     }
+    push_crossing(
+        cr,
+        group_start,
+        (i, a0, a1),
+        (j, u0, u1),
+        (o0, o1, r1),
+        p,
+        q,
+    );
+}
+
+/// Push the crossing of P edge `i` (a0 → a1) with Q edge `j` found by the side tests
+/// (`u0`, `u1`: orientation values of Q's end points w.r.t. the P edge; `o0`, `o1`: of P's
+/// w.r.t. the Q edge; `r1`: the side of a1), inserted into edge i's group of `cr` (from
+/// `group_start`) in order along the edge.
+#[inline(always)]
+fn push_crossing(
+    cr: &mut Vec<Crossing>,
+    group_start: usize,
+    (i, a0, a1): (usize, Vec2, Vec2),
+    (j, u0, u1): (usize, f64, f64),
+    (o0, o1, r1): (f64, f64, i8),
+    p: &[Vec2],
+    q: &[Vec2],
+) {
     let ta = param(o0, o1);
-    let tb = param(u0, u1);
     cr.push(Crossing {
         i: i as u32,
         j: j as u32,
         ta,
-        tb,
+        tb: param(u0, u1),
         point: a0 + (a1 - a0) * ta,
         entry: r1 > 0,
         visited: false,
@@ -770,6 +794,7 @@ fn clip_wall(
     cr.clear();
     let (qlo, qhi) = bbox_local(q);
     let (b0, b1) = (q[0], q[1]);
+    let (wlo, whi) = (select_min(b0, b1), select_max(b0, b1));
     side.clear();
     side.extend(p.iter().map(|&a| side_wrt_perturbed(b0, b1, a)));
     for i in 0..n {
@@ -783,11 +808,7 @@ fn clip_wall(
         if ehi.x < qlo.x || qhi.x < elo.x || ehi.y < qlo.y || qhi.y < elo.y {
             continue;
         }
-        if ehi.x < b0.x.min(b1.x)
-            || b0.x.max(b1.x) < elo.x
-            || ehi.y < b0.y.min(b1.y)
-            || b0.y.max(b1.y) < elo.y
-        {
+        if ehi.x < wlo.x || whi.x < elo.x || ehi.y < wlo.y || whi.y < elo.y {
             continue;
         }
         let (s0, u0) = side_of_perturbed(a0, a1, b0);
@@ -795,17 +816,17 @@ fn clip_wall(
         if s0 == s1 {
             continue;
         }
-        let ta = param(o0, o1);
-        cr.push(Crossing {
-            i: i as u32,
-            j: 0,
-            ta,
-            tb: param(u0, u1),
-            point: a0 + (a1 - a0) * ta,
-            entry: r1 > 0,
-            visited: false,
-            qpos: 0,
-        });
+        // One crossing per P edge (only edge 0 of Q can be crossed): its group is itself.
+        let group_start = cr.len();
+        push_crossing(
+            &mut cr,
+            group_start,
+            (i, a0, a1),
+            (0, u0, u1),
+            (o0, o1, r1),
+            p,
+            q,
+        );
     }
     scratch.side = side;
     link(p, q, origin, false, cr, scratch, out);
