@@ -494,20 +494,20 @@ fn cmd_bench_case(
     // The checkpoint's step (its lattice and particles are checked by the run itself).
     let start = match restart {
         Some(p) => {
-            polylbm::io::checkpoint::open_checkpoint(world, p)
-                .with_context(|| format!("bench --restart {}", p.display()))?
-                .0
-                .step
+            let (meta, _) = polylbm::io::checkpoint::open_checkpoint(world, p)
+                .with_context(|| format!("bench --restart {}", p.display()))?;
+            if world.rank() == 0 {
+                println!(
+                    "coupled runs continue from {} (step {}, t = {:.6e} s)",
+                    p.display(),
+                    meta.step,
+                    meta.time
+                );
+            }
+            meta.step
         }
         None => 0,
     };
-    if let (Some(p), 0) = (restart, world.rank()) {
-        println!(
-            "coupled runs continue from {} (step {start}, t = {:.6e} s)",
-            p.display(),
-            start as f64 * d.dt
-        );
-    }
     case.time.end = (start + steps) as f64 * d.dt;
     case.time.dt = None;
     case.output.fields = false;
