@@ -140,8 +140,9 @@ impl ContactHistory {
     /// makes them (walls by particle id and side, then pairs in broad-phase order):
     /// `cursor` (0 before the first lookup of a pass) moves past the smaller keys, so each
     /// lookup costs a search over the distance from the last one instead of a binary search
-    /// of the whole history (2 % of a resting pile's run, profiled). A key below the last one looked up falls back to the
-    /// binary search; the result is always that of `get`.
+    /// of the whole history (2 % of a resting pile's run with k_n = 1e8, profiled). A key
+    /// below the last one looked up falls back to the binary search; the result is always
+    /// that of `get`.
     pub fn get_in_order(&self, key: (u64, u64), cursor: &mut usize) -> &[ContactState] {
         let mut c = (*cursor).min(self.keys.len());
         if c > 0 && self.keys[c - 1] >= key {
