@@ -288,25 +288,14 @@ fn load_local(src: &[Vec2], origin: Vec2, dst: &mut Vec<Vec2>, known: Orientatio
     dst.extend(src.iter().map(|p| p - origin));
     if known == Orientation::Ccw {
         debug_assert!(
-            shoelace2(dst) > 0.0,
+            super::shoelace_area(dst) > 0.0,
             "polygon declared counter-clockwise is not"
         );
         return;
     }
-    if shoelace2(dst) < 0.0 {
+    if super::shoelace_area(dst) < 0.0 {
         dst.reverse();
     }
-}
-
-/// Twice the signed area of `v` (shoelace, in vertex order).
-#[inline]
-fn shoelace2(v: &[Vec2]) -> f64 {
-    let n = v.len();
-    let mut a2 = 0.0;
-    for k in 0..n {
-        a2 += cross(v[k], v[(k + 1) % n]);
-    }
-    a2
 }
 
 /// What a caller knows of its polygons' vertex order.
@@ -1071,15 +1060,7 @@ mod tests {
             depth in -0.2f64..1.2,
             on_grid in proptest::bool::ANY,
         ) {
-            let size = 1.0e-3;
-            let verts: Vec<Vec2> = (0..nv)
-                .map(|k| {
-                    let t = theta + k as f64 * std::f64::consts::TAU / nv as f64;
-                    let r = size * (0.4 + 0.15 * radii[k] as f64);
-                    let (x, y) = (0.0131 + r * t.cos(), 0.0047 + r * t.sin());
-                    if on_grid { v((x / 1e-4).round() * 1e-4, (y / 1e-4).round() * 1e-4) } else { v(x, y) }
-                })
-                .collect();
+            let verts = star(nv, &radii, theta, v(0.0131, 0.0047), on_grid);
             let normal = [v(0.0, 1.0), v(0.0, -1.0), v(1.0, 0.0), v(-1.0, 0.0), v(0.6, 0.8), v(-0.28, 0.96)][wall];
             // The wall line at `depth` of the polygon's extent along −n (0: touching).
             let (lo, hi) = verts.iter().map(|p| p.dot(&normal)).fold((f64::MAX, f64::MIN), |(a, b), d| (a.min(d), b.max(d)));
