@@ -2,9 +2,34 @@
 //! internal-fluid term of the hydrodynamic load (Uhlmann 2005; Kempe & Fröhlich 2012; see
 //! `set_loads` in `forcing.rs`).
 
+use rayon::prelude::*;
+
 use super::ParticleCoupling;
 use crate::geometry::Vec2;
 use crate::parallel::Decomposition;
+
+/// One particle image's block of cells for the inside sums: the rows `j0..j1` (global,
+/// own rows of this rank) of the box `i0 .. i0 + ncols` × `phi_j0 ..`, whose cover
+/// fractions start at `phi_at` of the pooled φ buffer (row `phi_j0` first), and whose
+/// row sums go to `res_at ..` of the result buffer.
+struct Block {
+    id: u64,
+    dest: usize,
+    i0: usize,
+    ncols: usize,
+    phi_j0: usize,
+    j0: usize,
+    j1: usize,
+    phi_at: usize,
+    res_at: usize,
+    /// The particle image's centroid in lattice units.
+    xc: Vec2,
+    /// The outline in lattice units (cell (i, j) is [i, i+1] × [j, j+1]), CCW.
+    outline: Vec<Vec2>,
+}
+
+/// Below this many cells (or with one thread) the inside sums run on the calling thread.
+const PAR_MIN_CELLS: usize = 32_768;
 
 impl ParticleCoupling {
     /// Fluid momentum inside every owned particle, Σ_cells φ_c u_c and
@@ -23,6 +48,14 @@ impl ParticleCoupling {
     /// Each row's sum is formed by the rank owning the row, left to right; returned per
     /// destination (the particle's owner), which [`ParticleCoupling::set_loads`] sends and
     /// adds in global row order: the result does not depend on the decomposition.
+    ///
+    /// Three passes: the blocks and their cover fractions (per particle), the row sums
+    /// taken in lattice order (row by row, left to right across the particles: the fields
+    /// stream through the cache instead of being fetched a short row segment at a time per
+    /// particle, which left the sums waiting on memory), and the rows listed per particle
+    /// as before. The first two run on the pool's threads for large sets; every row sum is
+    /// the same function of the same values whichever pass or thread forms it, so the bits
+    /// do not depend on the order or the thread count.
     pub(super) fn inside_momentum(
         &mut self,
         decomp: &Decomposition,
@@ -31,22 +64,15 @@ impl ParticleCoupling {
         let (h, nx) = (self.h, self.grid.nx);
         let (y0, y1) = (decomp.y0, decomp.y0 + decomp.ny);
         let mut out: Vec<Vec<f64>> = vec![Vec::new(); decomp.size];
-        let mut lat: Vec<Vec2> = Vec::new();
-        let mut phi: Vec<f64> = Vec::new();
-        let (mut rxs, mut vel) = (Vec::new(), Vec::new());
+        // Pass 1: the blocks (boxes clipped to the own rows) and their cover fractions.
+        let mut blocks: Vec<Block> = Vec::new();
+        let (mut phi_len, mut res_len) = (0, 0);
         for id in &self.local_ids {
             let p = self.world.particle(*id).expect("id from the store");
             let dest = self.owner_of(*id);
             // Across a periodic side, the image of the particle holds the cells there
             // (each lattice cell lies in one image: particles are shorter than half a period).
             for (shift, b) in self.images(&p.aabb, 0.0) {
-                // The outline in lattice units (cell (i, j) is [i, i+1] × [j, j+1]), CCW.
-                lat.clear();
-                lat.extend(p.world_vertices.iter().map(|v| (v + shift) / h));
-                if crate::geometry::shoelace_area(&lat) < 0.0 {
-                    lat.reverse();
-                }
-                let xc = (p.pos + shift) / h;
                 let (lo, hi) = (b.min / h, b.max / h);
                 let (i0, i1) = (
                     (lo.x.floor().max(0.0)) as usize,
@@ -63,25 +89,107 @@ impl ParticleCoupling {
                 if j0 >= j1 || i0 > i1 {
                     continue;
                 }
-                let ncols = i1 + 1 - i0;
-                phi.resize(ncols * (jtop - j0), 0.0);
-                crate::geometry::cell_areas(&lat, i0 as f64, j0 as f64, ncols, jtop - j0, &mut phi);
-                // r_x per column (the same bits as forming it per cell).
-                rxs.clear();
-                rxs.extend((i0..=i1).map(|i| i as f64 + 0.5 - xc.x));
-                for j in j0..j1 {
-                    let c = (j - y0) * nx + i0;
-                    let (cw, cols) = (c + self.halo * nx, c..c + ncols);
-                    let [mx, my, l] = crate::ibm::inside_row_sums(
-                        &phi[(j - j0) * ncols..(j - j0 + 1) * ncols],
-                        &self.win_rho[cw..],
-                        (&self.win_ux[cw..], &self.win_uy[cw..]),
-                        (&force.0[cols.clone()], &force.1[cols]),
-                        (&rxs, j as f64 + 0.5 - xc.y),
-                        &mut vel,
-                    );
-                    out[dest].extend_from_slice(&[*id as f64, j as f64, mx, my, l]);
+                let mut outline: Vec<Vec2> =
+                    p.world_vertices.iter().map(|v| (v + shift) / h).collect();
+                if crate::geometry::shoelace_area(&outline) < 0.0 {
+                    outline.reverse();
                 }
+                let ncols = i1 + 1 - i0;
+                blocks.push(Block {
+                    id: *id,
+                    dest,
+                    i0,
+                    ncols,
+                    phi_j0: j0,
+                    j0,
+                    j1,
+                    phi_at: phi_len,
+                    res_at: res_len,
+                    xc: (p.pos + shift) / h,
+                    outline,
+                });
+                phi_len += ncols * (jtop - j0);
+                res_len += j1 - j0;
+            }
+        }
+        let par = rayon::current_num_threads() > 1 && phi_len >= PAR_MIN_CELLS;
+        let mut phi = vec![0.0; phi_len];
+        {
+            // One disjoint piece of `phi` per block, in block order.
+            let mut pieces: Vec<(&Block, &mut [f64])> = Vec::with_capacity(blocks.len());
+            let mut rest = &mut phi[..];
+            for (k, b) in blocks.iter().enumerate() {
+                let end = blocks.get(k + 1).map_or(phi_len, |n| n.phi_at);
+                let (piece, tail) = rest.split_at_mut(end - b.phi_at);
+                pieces.push((b, piece));
+                rest = tail;
+            }
+            let fill = |(b, piece): &mut (&Block, &mut [f64])| {
+                let nrows = piece.len() / b.ncols;
+                crate::geometry::cell_areas(
+                    &b.outline,
+                    b.i0 as f64,
+                    b.phi_j0 as f64,
+                    b.ncols,
+                    nrows,
+                    piece,
+                );
+            };
+            if par {
+                pieces.par_iter_mut().for_each(fill);
+            } else {
+                pieces.iter_mut().for_each(fill);
+            }
+        }
+        // Pass 2: the row sums in lattice order.
+        let mut items: Vec<(u32, u32, u32)> = Vec::with_capacity(res_len);
+        for (k, b) in blocks.iter().enumerate() {
+            items.extend((b.j0..b.j1).map(|j| (j as u32, b.i0 as u32, k as u32)));
+        }
+        items.sort_unstable();
+        let (win_rho, win_ux, win_uy, halo) =
+            (&self.win_rho, &self.win_ux, &self.win_uy, self.halo);
+        // Scratch per thread: the velocities of a row and r_x per column.
+        type Scratch = (Vec<[f64; 2]>, Vec<f64>);
+        let row_sum = |&(j, _, k): &(u32, u32, u32), (vel, rxs): &mut Scratch| {
+            let (b, j) = (&blocks[k as usize], j as usize);
+            let c = (j - y0) * nx + b.i0;
+            let (cw, cols) = (c + halo * nx, c..c + b.ncols);
+            // r_x per column (the same bits as forming it per cell).
+            rxs.clear();
+            rxs.extend((b.i0..b.i0 + b.ncols).map(|i| i as f64 + 0.5 - b.xc.x));
+            let p0 = b.phi_at + (j - b.phi_j0) * b.ncols;
+            let sums = crate::ibm::inside_row_sums(
+                &phi[p0..p0 + b.ncols],
+                &win_rho[cw..],
+                (&win_ux[cw..], &win_uy[cw..]),
+                (&force.0[cols.clone()], &force.1[cols]),
+                (rxs, j as f64 + 0.5 - b.xc.y),
+                vel,
+            );
+            (b.res_at + (j - b.j0), sums)
+        };
+        let mut res = vec![[0.0; 3]; res_len];
+        if par {
+            let got: Vec<(usize, [f64; 3])> = items
+                .par_iter()
+                .map_init(Scratch::default, |sc, it| row_sum(it, sc))
+                .collect();
+            for (slot, s) in got {
+                res[slot] = s;
+            }
+        } else {
+            let mut sc = Scratch::default();
+            for it in &items {
+                let (slot, s) = row_sum(it, &mut sc);
+                res[slot] = s;
+            }
+        }
+        // Pass 3: per particle, rows in order, as the owners expect them.
+        for b in &blocks {
+            for j in b.j0..b.j1 {
+                let [mx, my, l] = res[b.res_at + (j - b.j0)];
+                out[b.dest].extend_from_slice(&[b.id as f64, j as f64, mx, my, l]);
             }
         }
         out

@@ -35,7 +35,72 @@ impl Entry {
     }
 }
 
+impl Entry {
+    /// Σ over the stencil of w·ρ, w·u_x, w·u_y and (if `ARC`) w·a, in one traversal,
+    /// rows outer, columns inner: each sum is the same bits as its own [`Entry::gather_w`].
+    #[inline(always)]
+    fn gather_first_w<const W: usize, const ARC: bool>(
+        &self,
+        nx: usize,
+        (rho, ux, uy, arc): (&[f64], &[f64], &[f64], &[f64]),
+    ) -> [f64; 4] {
+        let mut s = [0.0; 4];
+        for k in 0..W {
+            if self.wrows[k] == NONE {
+                continue;
+            }
+            let base = self.wrows[k] as usize * nx;
+            for a in 0..W {
+                if self.cols[a] == NONE {
+                    continue;
+                }
+                let wt = self.wy[k] * self.wx[a];
+                let c = base + self.cols[a] as usize;
+                s[0] += wt * rho[c];
+                s[1] += wt * ux[c];
+                s[2] += wt * uy[c];
+                if ARC {
+                    s[3] += wt * arc[c];
+                }
+            }
+        }
+        s
+    }
+}
+
 impl StencilPlan {
+    /// The first gather of an IBM step, fused: per active marker Σ_x ρ D, Σ_x u* D (both
+    /// components) and, with `arc`, Σ_x a D (the spread arc lengths of the gain limit),
+    /// in one pass over the stencils instead of three (the passes re-read every stencil
+    /// and its cells from memory); `out[k]` = those four sums (the last 0 without `arc`),
+    /// each the same bits as [`interpolate_density`](Self::interpolate_density)'s,
+    /// [`interpolate`](Self::interpolate)'s and the gain's separate gathers.
+    pub(super) fn gather_first(
+        &self,
+        (rho, ux, uy): (&[f64], &[f64], &[f64]),
+        arc: Option<&[f64]>,
+        out: &mut [[f64; 4]],
+    ) -> Result<(), IbmError> {
+        self.check_window("window rho", rho)?;
+        self.check_window("interpolated ux", ux)?;
+        self.check_window("interpolated uy", uy)?;
+        if let Some(a) = arc {
+            self.check_window("spread arc lengths", a)?;
+        }
+        self.check_out("first gather output", out)?;
+        let nx = self.nx();
+        let f = (rho, ux, uy, arc.unwrap_or(&[]));
+        match (self.kernel.support(), arc.is_some()) {
+            (2, false) => self.map_entries(out, |e| e.gather_first_w::<2, false>(nx, f)),
+            (2, true) => self.map_entries(out, |e| e.gather_first_w::<2, true>(nx, f)),
+            (3, false) => self.map_entries(out, |e| e.gather_first_w::<3, false>(nx, f)),
+            (3, true) => self.map_entries(out, |e| e.gather_first_w::<3, true>(nx, f)),
+            (_, false) => self.map_entries(out, |e| e.gather_first_w::<MAX_SUPPORT, false>(nx, f)),
+            (_, true) => self.map_entries(out, |e| e.gather_first_w::<MAX_SUPPORT, true>(nx, f)),
+        }
+        Ok(())
+    }
+
     /// Σ over the stencil of w · g(cell), rows outer, columns inner (a fixed order).
     #[inline]
     pub(super) fn gather(&self, e: &Entry, g: impl FnMut(usize) -> [f64; 2]) -> [f64; 2] {

@@ -68,6 +68,14 @@ pub struct MultiDirectForcing {
     /// Per active marker: 1 / max(1, g_b), g_b = Σ_b' s_b' h Σ_x D(x − X_b) D(x − X_b')
     /// (1 for every marker unless the gain limit is on).
     gain: Vec<f64>,
+    /// Whether `rho_b` holds this step's marker densities (they are gathered with the
+    /// first velocity interpolation, in one pass over the stencils).
+    densities_ready: bool,
+    /// Whether Δu holds the spread arc lengths of the gain limit (s_b' h D), not yet
+    /// gathered into `gain` (that happens with the first velocity interpolation).
+    arcs_spread: bool,
+    /// Scratch of the fused first gather: Σρ D, Σu*_x D, Σu*_y D, Σa D per active marker.
+    first: Vec<[f64; 4]>,
 }
 
 impl MultiDirectForcing {
@@ -105,19 +113,19 @@ impl MultiDirectForcing {
         &self.gain
     }
 
-    /// Compute [`gain_factors`](Self::gain_factors): spread s_b' h D into the own rows of
-    /// the correction's x component (zero on entry), exchange the halo, interpolate at every
-    /// marker, then clear the cells written again.
-    fn compute_gain<E: From<IbmError>>(
+    /// First half of [`gain_factors`](Self::gain_factors): spread s_b' h D into the own
+    /// rows of the correction's x component (zero on entry) and exchange the halo. The
+    /// next [`take_slips`](Self::take_slips) gathers the sums at every marker with the
+    /// densities and velocities, in the same pass, then clears the cells written.
+    fn spread_arcs<E: From<IbmError>>(
         &mut self,
         exchange: &mut impl FnMut(&mut [f64], &mut [f64]) -> Result<(), E>,
     ) -> Result<(), E> {
         let slab = self.require_begun()?;
-        let n = self.plan.len();
         let nx = slab.grid.nx;
         let own_w = slab.own_in_window();
         let (w0, w1) = (own_w.start * nx, own_w.end * nx);
-        // Only the cells the plan spreads to become non-zero: clear those afterwards, not
+        // Only the cells the plan spreads to become non-zero: cleared afterwards, not
         // whole slabs (which cost as much as a fluid sweep).
         self.plan.spread_arc(&mut self.dux[w0..w1]);
         for &(k, o) in &self.images {
@@ -126,16 +134,17 @@ impl MultiDirectForcing {
         }
         exchange(&mut self.dux, &mut self.duy)?;
         // duy is zero everywhere here (nothing was spread into it).
-        self.gain.resize(n, 1.0);
-        let dux = &self.dux;
-        self.plan.map_entries(&mut self.gain, |e| {
-            let g = self.plan.gather(e, |c| [dux[c], 0.0])[0];
-            if g > 1.0 {
-                1.0 / g
-            } else {
-                1.0
-            }
-        });
+        self.arcs_spread = true;
+        Ok(())
+    }
+
+    /// Zero the arc lengths [`spread_arcs`](Self::spread_arcs) left in Δu: the cells the
+    /// plan spread to and the window rows outside the own rows.
+    fn clear_arcs(&mut self) -> Result<(), IbmError> {
+        let slab = self.require_begun()?;
+        let nx = slab.grid.nx;
+        let own_w = slab.own_in_window();
+        let (w0, w1) = (own_w.start * nx, own_w.end * nx);
         {
             let (plan, dux) = (&self.plan, &mut self.dux[w0..w1]);
             plan.for_entry_cells(|c| dux[c] = 0.0);
@@ -143,6 +152,7 @@ impl MultiDirectForcing {
         for k in (0..slab.window.ny).filter(|k| !own_w.contains(k)) {
             self.dux[k * nx..(k + 1) * nx].fill(0.0);
         }
+        self.arcs_spread = false;
         Ok(())
     }
 
@@ -214,8 +224,10 @@ impl MultiDirectForcing {
         self.plan.rebuild(slab, kernel, markers)?;
         fields.check(nw)?;
         let n = self.plan.len();
-        self.rho_b.resize(n, 0.0);
-        self.plan.interpolate_density(fields.rho, &mut self.rho_b)?;
+        self.rho_b.clear();
+        self.rho_b.resize(n, 1.0);
+        self.densities_ready = false;
+        self.arcs_spread = false;
         self.desired.clear();
         self.desired
             .extend((0..n).map(|k| markers.velocities()[self.plan.marker(k)]));
@@ -262,7 +274,32 @@ impl MultiDirectForcing {
     /// [`measure_slip`](Self::measure_slip); the max only if `want_max` (else 0).
     fn take_slips(&mut self, fields: WindowFields<'_>, want_max: bool) -> Result<f64, IbmError> {
         self.require_begun()?;
-        if self.correction_dirty {
+        if (!self.densities_ready || self.arcs_spread) && !self.correction_dirty {
+            // The first interpolation of the step: ρ_b, U(X_b) from u* and (with the gain
+            // limit) the gain's sums, in one pass; the same bits as three.
+            let n = self.plan.len();
+            self.first.clear();
+            self.first.resize(n, [0.0; 4]);
+            let arcs = self.arcs_spread.then_some(&self.dux[..]);
+            self.plan
+                .gather_first((fields.rho, fields.ux, fields.uy), arcs, &mut self.first)?;
+            for (k, g) in self.first.iter().enumerate() {
+                let sw = self.plan.support_weight(k);
+                self.rho_b[k] = if sw > 0.0 { g[0] / sw } else { 1.0 };
+                self.slip[k] = [g[1], g[2]];
+            }
+            if self.arcs_spread {
+                for (f, g) in self.gain.iter_mut().zip(&self.first) {
+                    *f = if g[3] > 1.0 { 1.0 / g[3] } else { 1.0 };
+                }
+                self.clear_arcs()?;
+            }
+            self.densities_ready = true;
+        } else if self.correction_dirty {
+            if !self.densities_ready {
+                self.plan.interpolate_density(fields.rho, &mut self.rho_b)?;
+                self.densities_ready = true;
+            }
             self.plan.interpolate_sum(
                 fields.ux,
                 fields.uy,
@@ -381,7 +418,7 @@ impl MultiDirectForcing {
         mut exchange: impl FnMut(&mut [f64], &mut [f64]) -> Result<(), E>,
     ) -> Result<(), E> {
         if self.limit_gain && self.iterations == 0 {
-            self.compute_gain(&mut exchange)?;
+            self.spread_arcs(&mut exchange)?;
         }
         while self.iterations < n_iter {
             self.take_slips(fields, false)?;
@@ -410,7 +447,7 @@ impl MultiDirectForcing {
     ) -> Result<ForcingReport, E> {
         let mut report = ForcingReport::default();
         if self.limit_gain && self.iterations == 0 {
-            self.compute_gain(&mut exchange)?;
+            self.spread_arcs(&mut exchange)?;
         }
         loop {
             let s = max_over_ranks(self.measure_slip(fields)?);
@@ -506,7 +543,8 @@ impl MultiDirectForcing {
             .map(|(k, f)| (self.plan.marker(k), *f))
     }
 
-    /// Marker densities ρ_b of the active markers.
+    /// Marker densities ρ_b of the active markers (gathered by the first
+    /// [`measure_slip`](Self::measure_slip) or forcing iteration of the step; 1 before).
     pub fn marker_densities(&self) -> &[f64] {
         &self.rho_b
     }
