@@ -67,6 +67,10 @@ const CASES: &[(&str, &[&str])] = &[
         ],
     ),
     (
+        "particle_scaling.toml",
+        &["time.end=0.002", "output.particle_interval=0.001"],
+    ),
+    (
         "poiseuille.toml",
         &["time.end=0.04", "output.interval=0.04"],
     ),
@@ -79,12 +83,24 @@ const CASES: &[(&str, &[&str])] = &[
         &["time.end=0.002", "output.particle_interval=0.001"],
     ),
     (
+        "sedimentation_10k_polygons.toml",
+        &[
+            "time.end=0.0002",
+            "output.interval=0.0002",
+            "output.particle_interval=0.0001",
+        ],
+    ),
+    (
         "sedimentation_18_polygons.toml",
         &[
             "time.end=0.002",
             "output.interval=0.002",
             "output.particle_interval=0.0005",
         ],
+    ),
+    (
+        "sedimentation_500_polygons.toml",
+        SHORT_500,
     ),
     (
         "sedimentation_disk.toml",
@@ -106,6 +122,14 @@ const CASES: &[(&str, &[&str])] = &[
         "taylor_green.toml",
         &["time.end=0.04", "output.interval=0.04"],
     ),
+];
+
+/// The 500-polygon case shortened: 20 steps (its 24 000 markers and 532 particles take the
+/// parallel paths of the forcing and the inside sums on 2 threads).
+const SHORT_500: &[&str] = &[
+    "time.end=0.002",
+    "output.interval=0.002",
+    "output.particle_interval=0.0005",
 ];
 
 /// 64-bit FNV-1a. Written here (five lines) rather than pulling a hashing crate into the
@@ -220,4 +244,20 @@ fn every_case_gives_the_stored_bits_on_1_and_3_ranks() {
         "results changed:\n{}",
         failures.join("\n")
     );
+}
+
+/// Issue #20's bit-identity: the 500-polygon case (shortened) gives the same bits on 1, 2 and
+/// 3 ranks and on 1 and 2 threads (the stored digest covers 1 rank × 2 threads and 3 ranks ×
+/// 1 thread already).
+#[test]
+fn the_500_polygon_case_gives_the_same_bits_on_any_rank_and_thread_count() {
+    let name = "sedimentation_500_polygons.toml";
+    let reference = run(name, SHORT_500, 1, 1);
+    for (ranks, threads) in [(1, 2), (2, 1), (2, 2), (3, 1)] {
+        let got = run(name, SHORT_500, ranks, threads);
+        assert_eq!(
+            got, reference,
+            "{name}: {ranks} ranks × {threads} threads differ from 1 rank × 1 thread"
+        );
+    }
 }
