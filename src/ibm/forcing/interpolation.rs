@@ -2,7 +2,7 @@
 //! U(X_b) = Σ_x u(x) D(x − X_b) h² (paper Eq. 14 kernel, lattice units), each value summed
 //! in the stencil's fixed order.
 
-use super::stencil::{Entry, StencilPlan, NONE};
+use super::stencil::{Entry, StencilPlan, NONE, PREFETCH_AHEAD};
 use crate::ibm::kernel::MAX_SUPPORT;
 use crate::ibm::IbmError;
 
@@ -90,6 +90,29 @@ impl StencilPlan {
         self.check_out("first gather output", out)?;
         let nx = self.nx();
         let f = (rho, ux, uy, arc.unwrap_or(&[]));
+        if !self.parallel() {
+            // One thread: the same sums, with the cells of the stencils ahead prefetched.
+            let w = self.kernel.support();
+            let fields: &[&[f64]] = match arc {
+                Some(a) => &[rho, ux, uy, a],
+                None => &[rho, ux, uy],
+            };
+            for (k, o) in out.iter_mut().enumerate() {
+                if let Some(e) = self.entries.get(k + PREFETCH_AHEAD) {
+                    e.prefetch_window(w, nx, fields);
+                }
+                let e = &self.entries[k];
+                *o = match (w, arc.is_some()) {
+                    (2, false) => e.gather_first_w::<2, false>(nx, f),
+                    (2, true) => e.gather_first_w::<2, true>(nx, f),
+                    (3, false) => e.gather_first_w::<3, false>(nx, f),
+                    (3, true) => e.gather_first_w::<3, true>(nx, f),
+                    (_, false) => e.gather_first_w::<MAX_SUPPORT, false>(nx, f),
+                    (_, true) => e.gather_first_w::<MAX_SUPPORT, true>(nx, f),
+                };
+            }
+            return Ok(());
+        }
         match (self.kernel.support(), arc.is_some()) {
             (2, false) => self.map_entries(out, |e| e.gather_first_w::<2, false>(nx, f)),
             (2, true) => self.map_entries(out, |e| e.gather_first_w::<2, true>(nx, f)),

@@ -4,7 +4,7 @@
 
 use rayon::prelude::*;
 
-use super::stencil::{StencilPlan, NONE};
+use super::stencil::{StencilPlan, NONE, PREFETCH_AHEAD};
 use crate::ibm::IbmError;
 
 impl StencilPlan {
@@ -40,7 +40,10 @@ impl StencilPlan {
         if !self.parallel() {
             // Entry by entry: each cell still adds its markers' terms in marker order, and
             // each term is the same product as in the row-parallel loop below (same bits).
-            for (e, f) in self.entries.iter().zip(forces) {
+            for (i, (e, f)) in self.entries.iter().zip(forces).enumerate() {
+                if let Some(ahead) = self.entries.get(i + PREFETCH_AHEAD) {
+                    ahead.prefetch_own(w, nx, fx, fy);
+                }
                 let c = [f[0] * e.ds, f[1] * e.ds];
                 e.for_own_cells(w, nx, |cell, k, a| {
                     let wt = e.wy[k] * e.wx[a];

@@ -83,7 +83,59 @@ fn worth_parallel(n: usize) -> bool {
     rayon::current_num_threads() > 1 && n >= PAR_MIN_MARKERS
 }
 
+/// Ask the cache for the line holding `s[i]` (a hint: no effect on any value; an index
+/// beyond `s` is clamped away, never dereferenced).
+#[inline(always)]
+pub(super) fn prefetch(s: &[f64], i: usize) {
+    #[cfg(target_arch = "x86_64")]
+    if i < s.len() {
+        // SAFETY: `_mm_prefetch` only hints the cache; the pointer is in bounds.
+        unsafe {
+            std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
+                s.as_ptr().add(i).cast(),
+            )
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (s, i);
+}
+
+/// How many entries ahead the serial stencil loops prefetch their cells: the window
+/// fields of a marker's stencil are rarely in cache (they were formed a sweep ago), and
+/// a loop that waits for each in turn spends most of its time on memory latency.
+pub(super) const PREFETCH_AHEAD: usize = 16;
+
 impl Entry {
+    /// Prefetch the first cell of each window row of this stencil in each of `fields`
+    /// (the rows' other cells are on the same or the next line).
+    #[inline(always)]
+    pub(super) fn prefetch_window(&self, w: usize, nx: usize, fields: &[&[f64]]) {
+        let c = if self.cols[0] != NONE { self.cols[0] } else { self.cols[1] };
+        if c == NONE {
+            return;
+        }
+        for &r in self.wrows[..w].iter().filter(|&&r| r != NONE) {
+            let i = r as usize * nx + c as usize;
+            for f in fields {
+                prefetch(f, i);
+            }
+        }
+    }
+
+    /// Prefetch the first own-row cell of each own row of this stencil in `fx` and `fy`.
+    #[inline(always)]
+    pub(super) fn prefetch_own(&self, w: usize, nx: usize, fx: &[f64], fy: &[f64]) {
+        let c = if self.cols[0] != NONE { self.cols[0] } else { self.cols[1] };
+        if c == NONE {
+            return;
+        }
+        for &r in self.orows[..w].iter().filter(|&&r| r != NONE) {
+            let i = r as usize * nx + c as usize;
+            prefetch(fx, i);
+            prefetch(fy, i);
+        }
+    }
+
     /// Call `f(cell, k, a)` for the own-row cells of this stencil (cell = `r * nx +
     /// column` among the own rows; stencil row k, column a), rows outer, columns inner.
     #[inline]
