@@ -98,10 +98,7 @@ const CASES: &[(&str, &[&str])] = &[
             "output.particle_interval=0.0005",
         ],
     ),
-    (
-        "sedimentation_500_polygons.toml",
-        SHORT_500,
-    ),
+    ("sedimentation_500_polygons.toml", SHORT_500),
     (
         "sedimentation_disk.toml",
         &[

@@ -28,6 +28,14 @@ struct Block {
     outline: Vec<Vec2>,
 }
 
+/// Buffers of [`ParticleCoupling::inside_momentum`] kept between steps.
+#[derive(Debug, Default)]
+pub(super) struct InsideScratch {
+    phi: Vec<f64>,
+    res: Vec<[f64; 3]>,
+    items: Vec<(u32, u32, u32)>,
+}
+
 /// Below this many cells (or with one thread) the inside sums run on the calling thread.
 const PAR_MIN_CELLS: usize = 32_768;
 
@@ -113,7 +121,9 @@ impl ParticleCoupling {
             }
         }
         let par = rayon::current_num_threads() > 1 && phi_len >= PAR_MIN_CELLS;
-        let mut phi = vec![0.0; phi_len];
+        let InsideScratch { phi, res, items } = &mut self.inside_scratch;
+        // `cell_areas` sets every value of its block.
+        phi.resize(phi_len, 0.0);
         {
             // One disjoint piece of `phi` per block, in block order.
             let mut pieces: Vec<(&Block, &mut [f64])> = Vec::with_capacity(blocks.len());
@@ -141,12 +151,27 @@ impl ParticleCoupling {
                 pieces.iter_mut().for_each(fill);
             }
         }
-        // Pass 2: the row sums in lattice order.
-        let mut items: Vec<(u32, u32, u32)> = Vec::with_capacity(res_len);
-        for (k, b) in blocks.iter().enumerate() {
-            items.extend((b.j0..b.j1).map(|j| (j as u32, b.i0 as u32, k as u32)));
+        // Pass 2: the row sums in lattice order: (row, first column, block) bucketed by
+        // row (a counting sort: the rows are the own rows), blocks in order within a row.
+        let nrows = y1 - y0;
+        let mut start = vec![0u32; nrows + 1];
+        for b in &blocks {
+            for j in b.j0..b.j1 {
+                start[j - y0 + 1] += 1;
+            }
         }
-        items.sort_unstable();
+        for r in 0..nrows {
+            start[r + 1] += start[r];
+        }
+        items.clear();
+        items.resize(res_len, (0, 0, 0));
+        for (k, b) in blocks.iter().enumerate() {
+            for j in b.j0..b.j1 {
+                let at = &mut start[j - y0];
+                items[*at as usize] = (j as u32, b.i0 as u32, k as u32);
+                *at += 1;
+            }
+        }
         let (win_rho, win_ux, win_uy, halo) =
             (&self.win_rho, &self.win_ux, &self.win_uy, self.halo);
         // Scratch per thread: the velocities of a row and r_x per column.
@@ -169,7 +194,8 @@ impl ParticleCoupling {
             );
             (b.res_at + (j - b.j0), sums)
         };
-        let mut res = vec![[0.0; 3]; res_len];
+        res.clear();
+        res.resize(res_len, [0.0; 3]);
         if par {
             let got: Vec<(usize, [f64; 3])> = items
                 .par_iter()
@@ -180,7 +206,7 @@ impl ParticleCoupling {
             }
         } else {
             let mut sc = Scratch::default();
-            for it in &items {
+            for it in items.iter() {
                 let (slot, s) = row_sum(it, &mut sc);
                 res[slot] = s;
             }

@@ -119,6 +119,10 @@ pub struct ParticleCoupling {
     pending_forces: Option<HomeLoads>,
     /// Which particles sub-cycle this step, from `begin_dem` to `finish_dem`.
     pending_dem: Option<(crate::dem::Activity, bool)>,
+    /// Buffers of the inside sums kept from step to step: the cover fractions (over a MiB
+    /// for hundreds of particles, which the allocator would map and zero afresh at every
+    /// step), the row sums and the rows in lattice order.
+    inside_scratch: inside::InsideScratch,
 }
 
 /// Body-frame markers moved inward by `r` (m) after Breugem (2012) (`ibm.retraction`, see
@@ -239,6 +243,7 @@ impl ParticleCoupling {
             pending_forces: None,
             pending_dem: None,
             partners: Vec::new(),
+            inside_scratch: Default::default(),
         };
         pc.refresh_local_ids();
         Ok(pc)

@@ -110,7 +110,11 @@ impl Entry {
     /// (the rows' other cells are on the same or the next line).
     #[inline(always)]
     pub(super) fn prefetch_window(&self, w: usize, nx: usize, fields: &[&[f64]]) {
-        let c = if self.cols[0] != NONE { self.cols[0] } else { self.cols[1] };
+        let c = if self.cols[0] != NONE {
+            self.cols[0]
+        } else {
+            self.cols[1]
+        };
         if c == NONE {
             return;
         }
@@ -125,7 +129,11 @@ impl Entry {
     /// Prefetch the first own-row cell of each own row of this stencil in `fx` and `fy`.
     #[inline(always)]
     pub(super) fn prefetch_own(&self, w: usize, nx: usize, fx: &[f64], fy: &[f64]) {
-        let c = if self.cols[0] != NONE { self.cols[0] } else { self.cols[1] };
+        let c = if self.cols[0] != NONE {
+            self.cols[0]
+        } else {
+            self.cols[1]
+        };
         if c == NONE {
             return;
         }
