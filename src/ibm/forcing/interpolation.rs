@@ -179,13 +179,10 @@ impl StencilPlan {
     pub fn interpolate_density(&self, rho: &[f64], out: &mut [f64]) -> Result<(), IbmError> {
         self.check_window("window rho", rho)?;
         self.check_out("density output", out)?;
-        self.map_entries(out, |e| {
-            if e.support_weight > 0.0 {
-                self.gather(e, |c| [rho[c], 0.0])[0] / e.support_weight
-            } else {
-                1.0
-            }
-        });
+        self.map_entries(out, |e| self.gather(e, |c| [rho[c], 0.0])[0]);
+        for (o, &sw) in out.iter_mut().zip(&self.support) {
+            *o = if sw > 0.0 { *o / sw } else { 1.0 };
+        }
         Ok(())
     }
 }

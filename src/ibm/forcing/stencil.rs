@@ -12,17 +12,14 @@ use crate::ibm::IbmError;
 
 pub(super) const NONE: u32 = u32::MAX;
 
-/// One marker's stencil, resolved against a slab.
+/// One marker's stencil, resolved against a slab: what the stencil loops read (the
+/// marker's index, whether it is home here and its support weight are kept apart, in
+/// [`StencilPlan`]'s per-marker arrays, so the loops that need only those do not stream
+/// every stencil through the cache).
 #[derive(Clone, Copy, Debug)]
 pub(super) struct Entry {
-    /// Index of the marker in the set.
-    marker: u32,
-    /// Whether this rank reports the marker's force (its home row is an own row).
-    home: bool,
     /// s_b h (lattice units).
     pub(super) ds: f64,
-    /// Σ of the weights of the stencil points inside the lattice (1 away from walls).
-    pub(super) support_weight: f64,
     /// Global column of each stencil column, NONE beyond a wall.
     pub(super) cols: [u32; MAX_SUPPORT],
     /// Window row of each stencil row, NONE beyond a wall.
@@ -37,10 +34,7 @@ pub(super) struct Entry {
 impl Entry {
     /// No marker, no cells.
     const UNUSED: Entry = Entry {
-        marker: 0,
-        home: false,
         ds: 0.0,
-        support_weight: 0.0,
         cols: [NONE; MAX_SUPPORT],
         wrows: [NONE; MAX_SUPPORT],
         orows: [NONE; MAX_SUPPORT],
@@ -60,12 +54,19 @@ pub struct StencilPlan {
     slab: Option<Slab>,
     pub(super) kernel: DeltaKernel,
     pub(super) entries: Vec<Entry>,
+    /// Per entry: the marker's index in the set.
+    marker_of: Vec<u32>,
+    /// Per entry: whether this rank reports the marker's force (its home row is own).
+    home: Vec<bool>,
+    /// Per entry: Σ of the weights of the stencil points inside the lattice (1 away from
+    /// walls, 0 for a marker with no fluid cell).
+    pub(super) support: Vec<f64>,
     /// CSR over own rows: items `row_start[r]..row_start[r + 1]` of `row_items`.
     pub(super) row_start: Vec<u32>,
     /// (entry, stencil row k) pairs, in entry (= marker) order within each own row.
     pub(super) row_items: Vec<(u32, u8)>,
     pub(super) n_markers: usize,
-    resolved: Vec<Result<Option<Entry>, IbmError>>,
+    resolved: Vec<Result<Option<Resolved>, IbmError>>,
     /// Scratch of `rebuild`: the next free item of each own row.
     fill: Vec<u32>,
     /// Whether the per-marker loops of this plan run in parallel (decided at `rebuild`;
@@ -173,27 +174,30 @@ impl Entry {
     }
 }
 
+/// A resolved active marker: its stencil, whether it is home here, its support weight.
+type Resolved = (Entry, bool, f64);
+
 /// The stencil of marker `b` on `slab`, or `None` if the marker is not active there.
 fn resolve(
     slab: &Slab,
     kernel: DeltaKernel,
     markers: &MarkerSet,
     b: usize,
-) -> Result<Option<Entry>, IbmError> {
+) -> Result<Option<Resolved>, IbmError> {
     let mut e = Entry::UNUSED;
-    Ok(resolve_into(slab, kernel, markers, b, &mut e)?.then_some(e))
+    Ok(resolve_into(slab, kernel, markers, b, &mut e)?.map(|(home, sw)| (e, home, sw)))
 }
 
-/// [`resolve`] into `e` (whether the marker is active): the serial loop resolves straight
-/// into the plan's entry list, without moving each entry through a `Result<Option<_>>`
-/// (the profile had put most of the stencils' time on those copies).
+/// [`resolve`] into `e`: (home, support weight) if the marker is active. The serial loop
+/// resolves straight into the plan's entry list, without moving each entry through a
+/// `Result<Option<_>>` (the profile had put most of the stencils' time on those copies).
 fn resolve_into(
     slab: &Slab,
     kernel: DeltaKernel,
     markers: &MarkerSet,
     b: usize,
     e: &mut Entry,
-) -> Result<bool, IbmError> {
+) -> Result<Option<(bool, f64)>, IbmError> {
     match kernel.support() {
         2 => resolve_into_w::<2>(slab, kernel, markers, b, e),
         3 => resolve_into_w::<3>(slab, kernel, markers, b, e),
@@ -209,7 +213,7 @@ fn resolve_into_w<const W: usize>(
     markers: &MarkerSet,
     b: usize,
     e: &mut Entry,
-) -> Result<bool, IbmError> {
+) -> Result<Option<(bool, f64)>, IbmError> {
     let (w, grid) = (W, slab.grid);
     let p = markers.positions()[b];
     let sy = kernel.stencil(p[1]);
@@ -219,12 +223,10 @@ fn resolve_into_w<const W: usize>(
             .is_some_and(|g| slab.own_row(g).is_some())
     });
     if !(home || touches) {
-        return Ok(false);
+        return Ok(None);
     }
     let sx = kernel.stencil(p[0]);
     *e = Entry {
-        marker: b as u32,
-        home,
         ds: markers.arc_lengths()[b],
         wx: sx.weights,
         wy: sy.weights,
@@ -259,8 +261,7 @@ fn resolve_into_w<const W: usize>(
             sw += e.wy[k] * e.wx[a];
         }
     }
-    e.support_weight = sw;
-    Ok(true)
+    Ok(Some((home, sw)))
 }
 
 impl StencilPlan {
@@ -287,6 +288,9 @@ impl StencilPlan {
         self.slab = Some(slab);
         self.kernel = kernel;
         self.entries.clear();
+        self.marker_of.clear();
+        self.home.clear();
+        self.support.clear();
         self.row_start.clear();
         self.row_items.clear();
         self.par = false;
@@ -296,8 +300,15 @@ impl StencilPlan {
             for b in 0..markers.len() {
                 self.entries.push(Entry::UNUSED);
                 let e = self.entries.last_mut().expect("just pushed");
-                if !resolve_into(&slab, kernel, markers, b, e)? {
-                    self.entries.pop();
+                match resolve_into(&slab, kernel, markers, b, e)? {
+                    Some((home, sw)) => {
+                        self.marker_of.push(b as u32);
+                        self.home.push(home);
+                        self.support.push(sw);
+                    }
+                    None => {
+                        self.entries.pop();
+                    }
                 }
             }
         } else {
@@ -310,9 +321,12 @@ impl StencilPlan {
                     .with_min_len(512)
                     .map(|b| resolve(&slab, kernel, markers, b)),
             );
-            for r in self.resolved.drain(..) {
-                if let Some(e) = r? {
+            for (b, r) in self.resolved.drain(..).enumerate() {
+                if let Some((e, home, sw)) = r? {
                     self.entries.push(e);
+                    self.marker_of.push(b as u32);
+                    self.home.push(home);
+                    self.support.push(sw);
                 }
             }
         }
@@ -369,18 +383,18 @@ impl StencilPlan {
 
     /// Marker index (in the set) of active marker `k`; increasing in `k`.
     pub fn marker(&self, k: usize) -> usize {
-        self.entries[k].marker as usize
+        self.marker_of[k] as usize
     }
 
     /// Whether this rank reports the force of active marker `k` (its home row is owned).
     pub fn is_home(&self, k: usize) -> bool {
-        self.entries[k].home
+        self.home[k]
     }
 
     /// Σ of active marker `k`'s kernel weights over the cells inside the lattice: 1 to
     /// round-off away from walls, less near a wall, 0 for a marker with no fluid cell.
     pub fn support_weight(&self, k: usize) -> f64 {
-        self.entries[k].support_weight
+        self.support[k]
     }
 
     /// Call `f(column)` for every cell of own row `r` that spreading writes (a cell may
