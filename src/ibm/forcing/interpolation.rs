@@ -2,19 +2,14 @@
 //! U(X_b) = Σ_x u(x) D(x − X_b) h² (paper Eq. 14 kernel, lattice units), each value summed
 //! in the stencil's fixed order.
 
-use super::stencil::{Entry, StencilPlan, NONE, PREFETCH_AHEAD};
-use crate::ibm::kernel::MAX_SUPPORT;
+use super::stencil::{map_over, with_entries, Entry, StencilPlan, NONE, PREFETCH_AHEAD};
 use crate::ibm::IbmError;
 
-impl Entry {
+impl<const W: usize> Entry<W> {
     /// Σ over the stencil of w · g(cell) with window rows (`wrows`), rows outer, columns
     /// inner (a fixed order).
     #[inline(always)]
-    fn gather_w<const W: usize>(
-        &self,
-        nx: usize,
-        mut g: impl FnMut(usize) -> [f64; 2],
-    ) -> [f64; 2] {
+    pub(super) fn gather(&self, nx: usize, mut g: impl FnMut(usize) -> [f64; 2]) -> [f64; 2] {
         let mut s = [0.0; 2];
         for k in 0..W {
             if self.wrows[k] == NONE {
@@ -33,13 +28,11 @@ impl Entry {
         }
         s
     }
-}
 
-impl Entry {
     /// Σ over the stencil of w·ρ, w·u_x, w·u_y and (if `ARC`) w·a, in one traversal,
-    /// rows outer, columns inner: each sum is the same bits as its own [`Entry::gather_w`].
+    /// rows outer, columns inner: each sum is the same bits as its own [`Entry::gather`].
     #[inline(always)]
-    fn gather_first_w<const W: usize, const ARC: bool>(
+    fn gather_first<const ARC: bool>(
         &self,
         nx: usize,
         (rho, ux, uy, arc): (&[f64], &[f64], &[f64], &[f64]),
@@ -68,6 +61,33 @@ impl Entry {
     }
 }
 
+/// The fused first gather over the stencils `v` (see [`StencilPlan::gather_first`]).
+fn gather_first_all<const W: usize, const ARC: bool>(
+    v: &[Entry<W>],
+    par: bool,
+    nx: usize,
+    f: (&[f64], &[f64], &[f64], &[f64]),
+    out: &mut [[f64; 4]],
+) {
+    if par {
+        map_over(v, true, out, |e| e.gather_first::<ARC>(nx, f));
+        return;
+    }
+    // One thread: the same sums, with the cells of the stencils ahead prefetched.
+    let (rho, ux, uy, arc) = f;
+    let fields: &[&[f64]] = if ARC {
+        &[rho, ux, uy, arc]
+    } else {
+        &[rho, ux, uy]
+    };
+    for (k, (o, e)) in out.iter_mut().zip(v).enumerate() {
+        if let Some(ahead) = v.get(k + PREFETCH_AHEAD) {
+            ahead.prefetch_window(nx, fields);
+        }
+        *o = e.gather_first::<ARC>(nx, f);
+    }
+}
+
 impl StencilPlan {
     /// The first gather of an IBM step, fused: per active marker Σ_x ρ D, Σ_x u* D (both
     /// components) and, with `arc`, Σ_x a D (the spread arc lengths of the gain limit),
@@ -88,51 +108,13 @@ impl StencilPlan {
             self.check_window("spread arc lengths", a)?;
         }
         self.check_out("first gather output", out)?;
-        let nx = self.nx();
+        let (nx, par) = (self.nx(), self.parallel());
         let f = (rho, ux, uy, arc.unwrap_or(&[]));
-        if !self.parallel() {
-            // One thread: the same sums, with the cells of the stencils ahead prefetched.
-            let w = self.kernel.support();
-            let fields: &[&[f64]] = match arc {
-                Some(a) => &[rho, ux, uy, a],
-                None => &[rho, ux, uy],
-            };
-            for (k, o) in out.iter_mut().enumerate() {
-                if let Some(e) = self.entries.get(k + PREFETCH_AHEAD) {
-                    e.prefetch_window(w, nx, fields);
-                }
-                let e = &self.entries[k];
-                *o = match (w, arc.is_some()) {
-                    (2, false) => e.gather_first_w::<2, false>(nx, f),
-                    (2, true) => e.gather_first_w::<2, true>(nx, f),
-                    (3, false) => e.gather_first_w::<3, false>(nx, f),
-                    (3, true) => e.gather_first_w::<3, true>(nx, f),
-                    (_, false) => e.gather_first_w::<MAX_SUPPORT, false>(nx, f),
-                    (_, true) => e.gather_first_w::<MAX_SUPPORT, true>(nx, f),
-                };
-            }
-            return Ok(());
-        }
-        match (self.kernel.support(), arc.is_some()) {
-            (2, false) => self.map_entries(out, |e| e.gather_first_w::<2, false>(nx, f)),
-            (2, true) => self.map_entries(out, |e| e.gather_first_w::<2, true>(nx, f)),
-            (3, false) => self.map_entries(out, |e| e.gather_first_w::<3, false>(nx, f)),
-            (3, true) => self.map_entries(out, |e| e.gather_first_w::<3, true>(nx, f)),
-            (_, false) => self.map_entries(out, |e| e.gather_first_w::<MAX_SUPPORT, false>(nx, f)),
-            (_, true) => self.map_entries(out, |e| e.gather_first_w::<MAX_SUPPORT, true>(nx, f)),
-        }
+        with_entries!(&self.entries, |v| match arc.is_some() {
+            false => gather_first_all::<_, false>(v, par, nx, f, out),
+            true => gather_first_all::<_, true>(v, par, nx, f, out),
+        });
         Ok(())
-    }
-
-    /// Σ over the stencil of w · g(cell), rows outer, columns inner (a fixed order).
-    #[inline]
-    pub(super) fn gather(&self, e: &Entry, g: impl FnMut(usize) -> [f64; 2]) -> [f64; 2] {
-        let nx = self.nx();
-        match self.kernel.support() {
-            2 => e.gather_w::<2>(nx, g),
-            3 => e.gather_w::<3>(nx, g),
-            _ => e.gather_w::<MAX_SUPPORT>(nx, g),
-        }
     }
 
     /// Interpolate a vector field given on the window (row-major `window.ny × nx`) at every
@@ -148,7 +130,9 @@ impl StencilPlan {
         self.check_window("interpolated ux", ux)?;
         self.check_window("interpolated uy", uy)?;
         self.check_out("interpolation output", out)?;
-        self.map_entries(out, |e| self.gather(e, |c| [ux[c], uy[c]]));
+        let (nx, par) = (self.nx(), self.parallel());
+        with_entries!(&self.entries, |v| map_over(v, par, out, |e| e
+            .gather(nx, |c| [ux[c], uy[c]])));
         Ok(())
     }
 
@@ -167,9 +151,9 @@ impl StencilPlan {
         self.check_window("correction dux", dux)?;
         self.check_window("correction duy", duy)?;
         self.check_out("interpolation output", out)?;
-        self.map_entries(out, |e| {
-            self.gather(e, |c| [ux[c] + dux[c], uy[c] + duy[c]])
-        });
+        let (nx, par) = (self.nx(), self.parallel());
+        with_entries!(&self.entries, |v| map_over(v, par, out, |e| e
+            .gather(nx, |c| [ux[c] + dux[c], uy[c] + duy[c]])));
         Ok(())
     }
 
@@ -179,7 +163,9 @@ impl StencilPlan {
     pub fn interpolate_density(&self, rho: &[f64], out: &mut [f64]) -> Result<(), IbmError> {
         self.check_window("window rho", rho)?;
         self.check_out("density output", out)?;
-        self.map_entries(out, |e| self.gather(e, |c| [rho[c], 0.0])[0]);
+        let (nx, par) = (self.nx(), self.parallel());
+        with_entries!(&self.entries, |v| map_over(v, par, out, |e| e
+            .gather(nx, |c| [rho[c], 0.0])[0]));
         for (o, &sw) in out.iter_mut().zip(&self.support) {
             *o = if sw > 0.0 { *o / sw } else { 1.0 };
         }

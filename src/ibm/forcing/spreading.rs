@@ -4,7 +4,7 @@
 
 use rayon::prelude::*;
 
-use super::stencil::{StencilPlan, NONE, PREFETCH_AHEAD};
+use super::stencil::{with_entries, StencilPlan, NONE, PREFETCH_AHEAD};
 use crate::ibm::IbmError;
 
 impl StencilPlan {
@@ -33,48 +33,52 @@ impl StencilPlan {
                 });
             }
         }
-        let (w, nx) = (self.kernel.support(), self.nx());
+        let nx = self.nx();
         if nx == 0 {
             return Ok(());
         }
         if !self.parallel() {
             // Entry by entry: each cell still adds its markers' terms in marker order, and
             // each term is the same product as in the row-parallel loop below (same bits).
-            for (i, (e, f)) in self.entries.iter().zip(forces).enumerate() {
-                if let Some(ahead) = self.entries.get(i + PREFETCH_AHEAD) {
-                    ahead.prefetch_own(w, nx, fx, fy);
-                }
-                let c = [f[0] * e.ds, f[1] * e.ds];
-                e.for_own_cells(w, nx, |cell, k, a| {
-                    let wt = e.wy[k] * e.wx[a];
-                    fx[cell] += c[0] * wt;
-                    fy[cell] += c[1] * wt;
-                });
-            }
-            return Ok(());
-        }
-        fx.par_chunks_mut(nx)
-            .zip(fy.par_chunks_mut(nx))
-            .enumerate()
-            .for_each(|(r, (rx, ry))| {
-                let items =
-                    &self.row_items[self.row_start[r] as usize..self.row_start[r + 1] as usize];
-                for &(i, k) in items {
-                    let e = &self.entries[i as usize];
-                    let f = forces[i as usize];
-                    let c = [f[0] * e.ds, f[1] * e.ds];
-                    let wy = e.wy[k as usize];
-                    for a in 0..w {
-                        if e.cols[a] == NONE {
-                            continue;
-                        }
-                        let wt = wy * e.wx[a];
-                        let col = e.cols[a] as usize;
-                        rx[col] += c[0] * wt;
-                        ry[col] += c[1] * wt;
+            with_entries!(&self.entries, |v| {
+                for (i, (e, f)) in v.iter().zip(forces).enumerate() {
+                    if let Some(ahead) = v.get(i + PREFETCH_AHEAD) {
+                        ahead.prefetch_own(nx, fx, fy);
                     }
+                    let c = [f[0] * e.ds, f[1] * e.ds];
+                    e.for_own_cells(nx, |cell, k, a| {
+                        let wt = e.wy[k] * e.wx[a];
+                        fx[cell] += c[0] * wt;
+                        fy[cell] += c[1] * wt;
+                    });
                 }
             });
+            return Ok(());
+        }
+        with_entries!(&self.entries, |v| {
+            fx.par_chunks_mut(nx)
+                .zip(fy.par_chunks_mut(nx))
+                .enumerate()
+                .for_each(|(r, (rx, ry))| {
+                    let items =
+                        &self.row_items[self.row_start[r] as usize..self.row_start[r + 1] as usize];
+                    for &(i, k) in items {
+                        let e = &v[i as usize];
+                        let f = forces[i as usize];
+                        let c = [f[0] * e.ds, f[1] * e.ds];
+                        let wy = e.wy[k as usize];
+                        for a in 0..e.cols.len() {
+                            if e.cols[a] == NONE {
+                                continue;
+                            }
+                            let wt = wy * e.wx[a];
+                            let col = e.cols[a] as usize;
+                            rx[col] += c[0] * wt;
+                            ry[col] += c[1] * wt;
+                        }
+                    }
+                })
+        });
         Ok(())
     }
 
@@ -83,27 +87,31 @@ impl StencilPlan {
     /// markers in marker order, the x component of [`StencilPlan::spread`] of unit forces
     /// (same bits).
     pub(super) fn spread_arc(&self, out: &mut [f64]) {
-        let (w, nx) = (self.kernel.support(), self.nx());
+        let nx = self.nx();
         if nx == 0 {
             return;
         }
         if self.parallel() {
-            out.par_chunks_mut(nx).enumerate().for_each(|(r, row)| {
-                let items =
-                    &self.row_items[self.row_start[r] as usize..self.row_start[r + 1] as usize];
-                for &(i, k) in items {
-                    let e = &self.entries[i as usize];
-                    let (c, wy) = (1.0 * e.ds, e.wy[k as usize]);
-                    for a in (0..w).filter(|&a| e.cols[a] != NONE) {
-                        row[e.cols[a] as usize] += c * (wy * e.wx[a]);
+            with_entries!(&self.entries, |v| {
+                out.par_chunks_mut(nx).enumerate().for_each(|(r, row)| {
+                    let items =
+                        &self.row_items[self.row_start[r] as usize..self.row_start[r + 1] as usize];
+                    for &(i, k) in items {
+                        let e = &v[i as usize];
+                        let (c, wy) = (1.0 * e.ds, e.wy[k as usize]);
+                        for a in (0..e.cols.len()).filter(|&a| e.cols[a] != NONE) {
+                            row[e.cols[a] as usize] += c * (wy * e.wx[a]);
+                        }
                     }
-                }
+                })
             });
         } else {
-            for e in &self.entries {
-                let c = 1.0 * e.ds;
-                e.for_own_cells(w, nx, |cell, k, a| out[cell] += c * (e.wy[k] * e.wx[a]));
-            }
+            with_entries!(&self.entries, |v| {
+                for e in v {
+                    let c = 1.0 * e.ds;
+                    e.for_own_cells(nx, |cell, k, a| out[cell] += c * (e.wy[k] * e.wx[a]));
+                }
+            });
         }
     }
 }

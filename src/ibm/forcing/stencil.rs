@@ -12,34 +12,118 @@ use crate::ibm::IbmError;
 
 pub(super) const NONE: u32 = u32::MAX;
 
+/// The stencils of a plan, stored for the kernel's support W (2, 3 or 4 points per axis):
+/// a two-point stencil is one 64-byte cache line, where one sized for the widest kernel
+/// took 120 bytes (and the stencil loops stream every stencil from memory several times
+/// per step).
+#[derive(Clone, Debug)]
+pub(super) enum Entries {
+    /// Support 2 (the two-point kernel).
+    W2(Vec<Entry<2>>),
+    /// Support 3 (Roma).
+    W3(Vec<Entry<3>>),
+    /// Support 4 (Peskin and wider, up to [`MAX_SUPPORT`]).
+    W4(Vec<Entry<MAX_SUPPORT>>),
+}
+
+impl Default for Entries {
+    fn default() -> Self {
+        Entries::W2(Vec::new())
+    }
+}
+
+/// `with_entries!(entries, |v| body)`: `body` with `v` bound to the stencil vector of
+/// whichever support the plan has (the body is compiled once per support, so its loops
+/// have constant bounds and unroll).
+macro_rules! with_entries {
+    ($entries:expr, |$v:ident| $body:expr) => {
+        match $entries {
+            $crate::ibm::forcing::stencil::Entries::W2($v) => $body,
+            $crate::ibm::forcing::stencil::Entries::W3($v) => $body,
+            $crate::ibm::forcing::stencil::Entries::W4($v) => $body,
+        }
+    };
+}
+pub(super) use with_entries;
+
+/// Moving a plan's stencil vector in and out of [`Entries`] for one support.
+pub(super) trait Stored: Sized {
+    /// The vector held for this support (emptied), or a new one.
+    fn take(e: &mut Entries) -> Vec<Self>;
+    /// Wrap the vector.
+    fn wrap(v: Vec<Self>) -> Entries;
+}
+
+macro_rules! stored {
+    ($w:expr, $var:ident) => {
+        impl Stored for Entry<$w> {
+            fn take(e: &mut Entries) -> Vec<Self> {
+                match std::mem::take(e) {
+                    Entries::$var(mut v) => {
+                        v.clear();
+                        v
+                    }
+                    _ => Vec::new(),
+                }
+            }
+            fn wrap(v: Vec<Self>) -> Entries {
+                Entries::$var(v)
+            }
+        }
+    };
+}
+stored!(2, W2);
+stored!(3, W3);
+stored!(MAX_SUPPORT, W4);
+
+/// `out[k] = f(&v[k])` for every stencil, on the pool's threads when `par`.
+pub(super) fn map_over<E: Sync, T: Send>(
+    v: &[E],
+    par: bool,
+    out: &mut [T],
+    f: impl Fn(&E) -> T + Sync,
+) {
+    if par {
+        out.par_iter_mut()
+            .zip(v.par_iter())
+            .with_min_len(256)
+            .for_each(|(o, e)| *o = f(e));
+    } else {
+        for (o, e) in out.iter_mut().zip(v) {
+            *o = f(e);
+        }
+    }
+}
+
 /// One marker's stencil, resolved against a slab: what the stencil loops read (the
 /// marker's index, whether it is home here and its support weight are kept apart, in
 /// [`StencilPlan`]'s per-marker arrays, so the loops that need only those do not stream
 /// every stencil through the cache).
+/// W is the kernel's support (points per axis).
 #[derive(Clone, Copy, Debug)]
-pub(super) struct Entry {
+pub(super) struct Entry<const W: usize> {
     /// s_b h (lattice units).
     pub(super) ds: f64,
     /// Global column of each stencil column, NONE beyond a wall.
-    pub(super) cols: [u32; MAX_SUPPORT],
+    pub(super) cols: [u32; W],
     /// Window row of each stencil row, NONE beyond a wall.
-    pub(super) wrows: [u32; MAX_SUPPORT],
+    pub(super) wrows: [u32; W],
     /// Own row (index among the own rows) of each stencil row, NONE if not own.
-    orows: [u32; MAX_SUPPORT],
+    pub(super) orows: [u32; W],
     /// δ weights along x and y.
-    pub(super) wx: [f64; MAX_SUPPORT],
-    pub(super) wy: [f64; MAX_SUPPORT],
+    pub(super) wx: [f64; W],
+    pub(super) wy: [f64; W],
 }
 
-impl Entry {
+impl<const W: usize> Entry<W> {
     /// No marker, no cells.
-    const UNUSED: Entry = Entry {
+    const UNUSED: Entry<W> = Entry {
         ds: 0.0,
-        cols: [NONE; MAX_SUPPORT],
-        wrows: [NONE; MAX_SUPPORT],
-        orows: [NONE; MAX_SUPPORT],
-        wx: [0.0; MAX_SUPPORT],
-        wy: [0.0; MAX_SUPPORT],
+        cols: [NONE; W],
+        wrows: [NONE; W],
+        orows: [NONE; W],
+        wx: [0.0; W],
+        wy: [0.0; W],
     };
 }
 
@@ -53,7 +137,7 @@ impl Entry {
 pub struct StencilPlan {
     slab: Option<Slab>,
     pub(super) kernel: DeltaKernel,
-    pub(super) entries: Vec<Entry>,
+    pub(super) entries: Entries,
     /// Per entry: the marker's index in the set.
     marker_of: Vec<u32>,
     /// Per entry: whether this rank reports the marker's force (its home row is own).
@@ -66,7 +150,6 @@ pub struct StencilPlan {
     /// (entry, stencil row k) pairs, in entry (= marker) order within each own row.
     pub(super) row_items: Vec<(u32, u8)>,
     pub(super) n_markers: usize,
-    resolved: Vec<Result<Option<Resolved>, IbmError>>,
     /// Scratch of `rebuild`: the next free item of each own row.
     fill: Vec<u32>,
     /// Whether the per-marker loops of this plan run in parallel (decided at `rebuild`;
@@ -106,20 +189,21 @@ pub(super) fn prefetch(s: &[f64], i: usize) {
 /// a loop that waits for each in turn spends most of its time on memory latency.
 pub(super) const PREFETCH_AHEAD: usize = 16;
 
-impl Entry {
+impl<const W: usize> Entry<W> {
+    /// The first valid stencil column, if any.
+    #[inline(always)]
+    fn first_col(&self) -> Option<u32> {
+        self.cols.iter().copied().find(|&c| c != NONE)
+    }
+
     /// Prefetch the first cell of each window row of this stencil in each of `fields`
     /// (the rows' other cells are on the same or the next line).
     #[inline(always)]
-    pub(super) fn prefetch_window(&self, w: usize, nx: usize, fields: &[&[f64]]) {
-        let c = if self.cols[0] != NONE {
-            self.cols[0]
-        } else {
-            self.cols[1]
-        };
-        if c == NONE {
+    pub(super) fn prefetch_window(&self, nx: usize, fields: &[&[f64]]) {
+        let Some(c) = self.first_col() else {
             return;
-        }
-        for &r in self.wrows[..w].iter().filter(|&&r| r != NONE) {
+        };
+        for &r in self.wrows.iter().filter(|&&r| r != NONE) {
             let i = r as usize * nx + c as usize;
             for f in fields {
                 prefetch(f, i);
@@ -129,16 +213,11 @@ impl Entry {
 
     /// Prefetch the first own-row cell of each own row of this stencil in `fx` and `fy`.
     #[inline(always)]
-    pub(super) fn prefetch_own(&self, w: usize, nx: usize, fx: &[f64], fy: &[f64]) {
-        let c = if self.cols[0] != NONE {
-            self.cols[0]
-        } else {
-            self.cols[1]
-        };
-        if c == NONE {
+    pub(super) fn prefetch_own(&self, nx: usize, fx: &[f64], fy: &[f64]) {
+        let Some(c) = self.first_col() else {
             return;
-        }
-        for &r in self.orows[..w].iter().filter(|&&r| r != NONE) {
+        };
+        for &r in self.orows.iter().filter(|&&r| r != NONE) {
             let i = r as usize * nx + c as usize;
             prefetch(fx, i);
             prefetch(fy, i);
@@ -147,19 +226,10 @@ impl Entry {
 
     /// Call `f(cell, k, a)` for the own-row cells of this stencil (cell = `r * nx +
     /// column` among the own rows; stencil row k, column a), rows outer, columns inner.
-    #[inline]
-    pub(super) fn for_own_cells(&self, w: usize, nx: usize, f: impl FnMut(usize, usize, usize)) {
-        // With the support a constant the loops unroll: the stencil loops of a step
-        // spent much of their time on loop control for 2 × 2 stencils.
-        match w {
-            2 => self.for_own_cells_w::<2>(nx, f),
-            3 => self.for_own_cells_w::<3>(nx, f),
-            _ => self.for_own_cells_w::<MAX_SUPPORT>(nx, f),
-        }
-    }
-
+    /// With the support a constant the loops unroll: the stencil loops of a step spent
+    /// much of their time on loop control for 2 × 2 stencils.
     #[inline(always)]
-    fn for_own_cells_w<const W: usize>(&self, nx: usize, mut f: impl FnMut(usize, usize, usize)) {
+    pub(super) fn for_own_cells(&self, nx: usize, mut f: impl FnMut(usize, usize, usize)) {
         for k in 0..W {
             if self.orows[k] == NONE {
                 continue;
@@ -175,44 +245,30 @@ impl Entry {
 }
 
 /// A resolved active marker: its stencil, whether it is home here, its support weight.
-type Resolved = (Entry, bool, f64);
+type Resolved<const W: usize> = (Entry<W>, bool, f64);
 
 /// The stencil of marker `b` on `slab`, or `None` if the marker is not active there.
-fn resolve(
+fn resolve<const W: usize>(
     slab: &Slab,
     kernel: DeltaKernel,
     markers: &MarkerSet,
     b: usize,
-) -> Result<Option<Resolved>, IbmError> {
+) -> Result<Option<Resolved<W>>, IbmError> {
     let mut e = Entry::UNUSED;
-    Ok(resolve_into(slab, kernel, markers, b, &mut e)?.map(|(home, sw)| (e, home, sw)))
+    Ok(resolve_into::<W>(slab, kernel, markers, b, &mut e)?.map(|(home, sw)| (e, home, sw)))
 }
 
-/// [`resolve`] into `e`: (home, support weight) if the marker is active. The serial loop
-/// resolves straight into the plan's entry list, without moving each entry through a
-/// `Result<Option<_>>` (the profile had put most of the stencils' time on those copies).
-fn resolve_into(
-    slab: &Slab,
-    kernel: DeltaKernel,
-    markers: &MarkerSet,
-    b: usize,
-    e: &mut Entry,
-) -> Result<Option<(bool, f64)>, IbmError> {
-    match kernel.support() {
-        2 => resolve_into_w::<2>(slab, kernel, markers, b, e),
-        3 => resolve_into_w::<3>(slab, kernel, markers, b, e),
-        _ => resolve_into_w::<MAX_SUPPORT>(slab, kernel, markers, b, e),
-    }
-}
-
-/// [`resolve_into`] for a kernel of support `W` (loops with constant bounds unroll).
+/// [`resolve`] into `e` for a kernel of support `W` (loops with constant bounds unroll):
+/// (home, support weight) if the marker is active. The serial loop resolves straight
+/// into the plan's entry list, without moving each entry through a `Result<Option<_>>`
+/// (the profile had put most of the stencils' time on those copies).
 #[inline(always)]
-fn resolve_into_w<const W: usize>(
+fn resolve_into<const W: usize>(
     slab: &Slab,
     kernel: DeltaKernel,
     markers: &MarkerSet,
     b: usize,
-    e: &mut Entry,
+    e: &mut Entry<W>,
 ) -> Result<Option<(bool, f64)>, IbmError> {
     let (w, grid) = (W, slab.grid);
     let p = markers.positions()[b];
@@ -228,8 +284,8 @@ fn resolve_into_w<const W: usize>(
     let sx = kernel.stencil(p[0]);
     *e = Entry {
         ds: markers.arc_lengths()[b],
-        wx: sx.weights,
-        wy: sy.weights,
+        wx: std::array::from_fn(|k| sx.weights[k]),
+        wy: std::array::from_fn(|k| sy.weights[k]),
         ..Entry::UNUSED
     };
     for k in 0..w {
@@ -287,7 +343,6 @@ impl StencilPlan {
         slab.check(w)?;
         self.slab = Some(slab);
         self.kernel = kernel;
-        self.entries.clear();
         self.marker_of.clear();
         self.home.clear();
         self.support.clear();
@@ -295,67 +350,106 @@ impl StencilPlan {
         self.row_items.clear();
         self.par = false;
         self.n_markers = markers.len();
-        if !worth_parallel(markers.len()) {
-            // Small sets: a parallel resolve costs more in hand-overs than it saves.
-            for b in 0..markers.len() {
-                self.entries.push(Entry::UNUSED);
-                let e = self.entries.last_mut().expect("just pushed");
-                match resolve_into(&slab, kernel, markers, b, e)? {
-                    Some((home, sw)) => {
-                        self.marker_of.push(b as u32);
-                        self.home.push(home);
-                        self.support.push(sw);
-                    }
-                    None => {
-                        self.entries.pop();
-                    }
-                }
-            }
-        } else {
-            // Resolve every marker in parallel (weights need square roots), keep the active
-            // ones in marker order; the first error in marker order wins.
-            self.resolved.clear();
-            self.resolved.par_extend(
-                (0..markers.len())
-                    .into_par_iter()
-                    .with_min_len(512)
-                    .map(|b| resolve(&slab, kernel, markers, b)),
-            );
-            for (b, r) in self.resolved.drain(..).enumerate() {
-                if let Some((e, home, sw)) = r? {
-                    self.entries.push(e);
-                    self.marker_of.push(b as u32);
-                    self.home.push(home);
-                    self.support.push(sw);
-                }
-            }
+        match w {
+            2 => self.rebuild_w::<2>(slab, kernel, markers),
+            3 => self.rebuild_w::<3>(slab, kernel, markers),
+            _ => self.rebuild_w::<MAX_SUPPORT>(slab, kernel, markers),
         }
+    }
+
+    /// [`rebuild`](Self::rebuild) for a kernel of support `W`.
+    fn rebuild_w<const W: usize>(
+        &mut self,
+        slab: Slab,
+        kernel: DeltaKernel,
+        markers: &MarkerSet,
+    ) -> Result<(), IbmError>
+    where
+        Entry<W>: Stored,
+    {
+        let mut entries = <Entry<W> as Stored>::take(&mut self.entries);
+        let r = self.resolve_all::<W>(&mut entries, slab, kernel, markers);
+        self.entries = Stored::wrap(entries);
+        r?;
         // Own-row lists, filled in entry order so each cell sees its markers in marker order;
         // only the row-parallel loops read them.
-        self.par = worth_parallel(self.entries.len());
+        self.par = worth_parallel(self.len());
         if !self.par {
             return Ok(());
         }
         let own = slab.own.ny;
         self.row_start.clear();
         self.row_start.resize(own + 1, 0);
-        for e in &self.entries {
-            for &r in e.orows[..w].iter().filter(|&&r| r != NONE) {
-                self.row_start[r as usize + 1] += 1;
+        let Self {
+            entries,
+            row_start,
+            row_items,
+            fill,
+            ..
+        } = self;
+        with_entries!(&*entries, |v| {
+            for e in v {
+                for &r in e.orows.iter().filter(|&&r| r != NONE) {
+                    row_start[r as usize + 1] += 1;
+                }
             }
-        }
-        for r in 0..own {
-            self.row_start[r + 1] += self.row_start[r];
-        }
-        self.row_items.clear();
-        self.row_items.resize(self.row_start[own] as usize, (0, 0));
-        self.fill.clear();
-        self.fill.extend_from_slice(&self.row_start[..own]);
-        for (i, e) in self.entries.iter().enumerate() {
-            for k in (0..w).filter(|&k| e.orows[k] != NONE) {
-                let r = e.orows[k] as usize;
-                self.row_items[self.fill[r] as usize] = (i as u32, k as u8);
-                self.fill[r] += 1;
+            for r in 0..own {
+                row_start[r + 1] += row_start[r];
+            }
+            row_items.clear();
+            row_items.resize(row_start[own] as usize, (0, 0));
+            fill.clear();
+            fill.extend_from_slice(&row_start[..own]);
+            for (i, e) in v.iter().enumerate() {
+                for (k, &r) in e.orows.iter().enumerate().filter(|(_, &r)| r != NONE) {
+                    let r = r as usize;
+                    row_items[fill[r] as usize] = (i as u32, k as u8);
+                    fill[r] += 1;
+                }
+            }
+        });
+        Ok(())
+    }
+
+    /// Resolve every marker into `entries` (empty on entry) and the per-marker arrays.
+    fn resolve_all<const W: usize>(
+        &mut self,
+        entries: &mut Vec<Entry<W>>,
+        slab: Slab,
+        kernel: DeltaKernel,
+        markers: &MarkerSet,
+    ) -> Result<(), IbmError> {
+        if !worth_parallel(markers.len()) {
+            // Small sets: a parallel resolve costs more in hand-overs than it saves.
+            for b in 0..markers.len() {
+                entries.push(Entry::UNUSED);
+                let e = entries.last_mut().expect("just pushed");
+                match resolve_into::<W>(&slab, kernel, markers, b, e)? {
+                    Some((home, sw)) => {
+                        self.marker_of.push(b as u32);
+                        self.home.push(home);
+                        self.support.push(sw);
+                    }
+                    None => {
+                        entries.pop();
+                    }
+                }
+            }
+        } else {
+            // Resolve every marker in parallel (weights need square roots), keep the active
+            // ones in marker order; the first error in marker order wins.
+            let resolved: Vec<Result<Option<Resolved<W>>, IbmError>> = (0..markers.len())
+                .into_par_iter()
+                .with_min_len(512)
+                .map(|b| resolve::<W>(&slab, kernel, markers, b))
+                .collect();
+            for (b, r) in resolved.into_iter().enumerate() {
+                if let Some((e, home, sw)) = r? {
+                    entries.push(e);
+                    self.marker_of.push(b as u32);
+                    self.home.push(home);
+                    self.support.push(sw);
+                }
             }
         }
         Ok(())
@@ -373,12 +467,12 @@ impl StencilPlan {
 
     /// Number of active markers (the per-marker arrays of this plan have this length).
     pub fn len(&self) -> usize {
-        self.entries.len()
+        self.marker_of.len()
     }
 
     /// Whether no marker is active on this rank.
     pub fn is_empty(&self) -> bool {
-        self.entries.is_empty()
+        self.marker_of.is_empty()
     }
 
     /// Marker index (in the set) of active marker `k`; increasing in `k`.
@@ -400,37 +494,26 @@ impl StencilPlan {
     /// Call `f(column)` for every cell of own row `r` that spreading writes (a cell may
     /// come more than once).
     pub(super) fn for_row_cells(&self, r: usize, mut f: impl FnMut(usize)) {
-        let w = self.kernel.support();
         let items = &self.row_items[self.row_start[r] as usize..self.row_start[r + 1] as usize];
-        for &(i, _) in items {
-            let e = &self.entries[i as usize];
-            for &c in e.cols[..w].iter().filter(|&&c| c != NONE) {
-                f(c as usize);
+        with_entries!(&self.entries, |v| {
+            for &(i, _) in items {
+                let e = &v[i as usize];
+                for &c in e.cols.iter().filter(|&&c| c != NONE) {
+                    f(c as usize);
+                }
             }
-        }
+        })
     }
 
     /// Call `f(cell)` for every own-row cell (index `r * nx + column` among the own rows)
     /// that spreading writes, entry by entry (a cell may come more than once).
     pub(super) fn for_entry_cells(&self, mut f: impl FnMut(usize)) {
-        let (w, nx) = (self.kernel.support(), self.nx());
-        for e in &self.entries {
-            e.for_own_cells(w, nx, |c, _, _| f(c));
-        }
-    }
-
-    /// `out[k] = f(entry k)` for every active marker, in parallel for large sets.
-    pub(super) fn map_entries<T: Send>(&self, out: &mut [T], f: impl Fn(&Entry) -> T + Sync) {
-        if self.parallel() {
-            out.par_iter_mut()
-                .zip(self.entries.par_iter())
-                .with_min_len(256)
-                .for_each(|(o, e)| *o = f(e));
-        } else {
-            for (o, e) in out.iter_mut().zip(&self.entries) {
-                *o = f(e);
+        let nx = self.nx();
+        with_entries!(&self.entries, |v| {
+            for e in v {
+                e.for_own_cells(nx, |c, _, _| f(c));
             }
-        }
+        })
     }
 
     /// Whether the per-marker loops of this plan run in parallel.
