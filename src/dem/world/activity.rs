@@ -39,10 +39,19 @@ impl From<Vec<bool>> for Activity {
 /// step's start (r_i its circumradius), so the separation of a pair is at least
 /// g⁰ − d_a − d_b: when that is positive the polygons are disjoint and the clipping would
 /// find no region. Skipping it changes no bit.
+///
+/// The listed pairs are also the sub-cycles' neighbour list (a Verlet list with the skin of
+/// the outer step, LIGGGHTS-style, rebuilt once per outer step by the activity pass): while
+/// no sub-cycling vertex has moved half of `far`, every unlisted pair is proven apart by
+/// the same test, so the candidate pairs are the listed ones whose boxes overlap and the
+/// broad phase need not run at every sub-step ([`Separations::covers_unlisted`]).
 #[derive(Clone, Debug, Default)]
 pub(super) struct Separations {
     /// (pair ids, separation at the start), sorted by ids.
     gaps: Vec<((u64, u64), f64)>,
+    /// The pairs of `gaps` as storage indices (lower id first) with their separation, m,
+    /// in the same order (sorted by ids).
+    list: Vec<(usize, usize, f64)>,
     /// Lower bound of every unlisted pair's separation at the start, m.
     far: f64,
     /// (x⁰, θ⁰) per storage index.
@@ -59,20 +68,91 @@ impl Separations {
     /// the bound `far` (m) of the others, measured with the particles at `start` ((x⁰ in m,
     /// θ⁰ in rad) per storage index). Sorted by pair ids; a pair listed twice (periodic
     /// images) keeps its smallest separation.
+    /// `index_of` gives the storage index of an id (every listed id must have one).
     pub(super) fn new(
         near: Vec<(u64, u64)>,
         gaps: Vec<f64>,
         far: f64,
         start: Vec<(Vec2, f64)>,
+        index_of: impl Fn(u64) -> Option<usize>,
     ) -> Self {
         let mut sep: Vec<((u64, u64), f64)> = near.into_iter().zip(gaps).collect();
         sep.sort_by(|x, y| x.0.cmp(&y.0).then(x.1.total_cmp(&y.1)));
         sep.dedup_by_key(|x| x.0);
+        let list = sep
+            .iter()
+            .map(|&((a, b), g)| {
+                let ix = |id| index_of(id).expect("a listed pair's particles are held");
+                (ix(a), ix(b), g)
+            })
+            .collect();
         Separations {
             gaps: sep,
+            list,
             far,
             start,
         }
+    }
+
+    /// The listed pairs: storage indices (lower id first) and separation at the start (m),
+    /// sorted by ids.
+    pub(super) fn list(&self) -> &[(usize, usize, f64)] {
+        &self.list
+    }
+
+    /// How far any vertex of `p` (storage index `k`) may have moved since the start, m:
+    /// |x − x⁰| (minimum image) + |θ − θ⁰| r.
+    fn moved(&self, p: &Particle, k: usize, settings: &DemSettings) -> f64 {
+        let (x0, t0) = self.start[k];
+        let d = settings.periodic.min_image(&settings.domain, p.pos - x0);
+        d.norm() + (p.theta - t0).abs() * p.radius
+    }
+
+    /// Whether every pair of particles flagged in `mask` that is not listed is proven apart
+    /// by [`apart`](Self::apart) now: with d_max the largest displacement bound and r_max the
+    /// largest circumradius of the flagged particles, (far − d_max) − d_max >
+    /// SLACK (r_max + r_max). Rounding is monotone, so this implies far − d_a − d_b >
+    /// SLACK (r_a + r_b) for every flagged pair, evaluated as `apart` does. Then the
+    /// listed pairs are all the candidates (see the type's doc).
+    ///
+    /// `moved` gets every flagged particle's displacement bound (m, per storage index; 0
+    /// for the others), for [`apart_with_gap`](Self::apart_with_gap).
+    pub(super) fn covers_unlisted(
+        &self,
+        ps: &[Particle],
+        mask: &[bool],
+        settings: &DemSettings,
+        moved: &mut Vec<f64>,
+    ) -> bool {
+        moved.clear();
+        moved.resize(ps.len(), 0.0);
+        if self.far <= 0.0 {
+            return false;
+        }
+        let (mut d_max, mut r_max) = (0.0_f64, 0.0_f64);
+        for (k, p) in ps.iter().enumerate() {
+            if mask[k] {
+                let d = self.moved(p, k, settings);
+                moved[k] = d;
+                d_max = d_max.max(d);
+                r_max = r_max.max(p.radius);
+            }
+        }
+        (self.far - d_max) - d_max > SEPARATION_SLACK * (r_max + r_max)
+    }
+
+    /// [`apart`](Self::apart) for a listed pair of flagged particles whose separation at the
+    /// start `gap` (m) is known, with the displacement bounds `moved` that
+    /// [`covers_unlisted`](Self::covers_unlisted) computed (the same numbers, no search).
+    pub(super) fn apart_with_gap(
+        ps: &[Particle],
+        i: usize,
+        j: usize,
+        gap: f64,
+        moved: &[f64],
+    ) -> bool {
+        let (a, b) = (&ps[i], &ps[j]);
+        gap - moved[i] - moved[j] > SEPARATION_SLACK * (a.radius + b.radius)
     }
 
     /// Whether particles i and j (storage indices) are provably disjoint now.
@@ -89,12 +169,8 @@ impl Separations {
             Ok(k) => self.gaps[k].1,
             Err(_) => self.far,
         };
-        let moved = |p: &Particle, k: usize| {
-            let (x0, t0) = self.start[k];
-            let d = settings.periodic.min_image(&settings.domain, p.pos - x0);
-            d.norm() + (p.theta - t0).abs() * p.radius
-        };
-        gap - moved(a, i) - moved(b, j) > SEPARATION_SLACK * (a.radius + b.radius)
+        gap - self.moved(a, i, settings) - self.moved(b, j, settings)
+            > SEPARATION_SLACK * (a.radius + b.radius)
     }
 }
 
@@ -108,6 +184,8 @@ impl Separations {
 pub(super) struct Selection {
     /// The mobile particles the stages visit (storage indices in id order).
     pub(super) visit: Vec<usize>,
+    /// Per storage index: whether it is in `visit`.
+    pub(super) visits: Vec<bool>,
     /// While the flagged particles sub-cycle; `None` during the single long step of the
     /// others (which evaluates no force).
     pub(super) sub_cycling: Option<SubCycling>,
@@ -124,6 +202,18 @@ pub(super) struct SubCycling {
 }
 
 impl Selection {
+    /// The selection visiting `visit` (storage indices in id order) of `n` particles, with
+    /// the sub-cycling restriction `sub_cycling`.
+    pub(super) fn new(visit: Vec<usize>, n: usize, sub_cycling: Option<SubCycling>) -> Self {
+        let mut visits = vec![false; n];
+        visit.iter().for_each(|&i| visits[i] = true);
+        Selection {
+            visit,
+            visits,
+            sub_cycling,
+        }
+    }
+
     /// The sub-cycling mask, if any.
     pub(super) fn mask(&self) -> Option<&[bool]> {
         self.sub_cycling.as_ref().map(|c| &c.mask[..])

@@ -46,6 +46,57 @@ pub(super) struct ForceScratch {
     pairs_next: ContactHistory,
     /// The wall history of the evaluation before last, reused as the next one's buffer.
     walls_next: ContactHistory,
+    /// The chunks of the pair contacts ([`DemWorld::pair_contacts`]).
+    chunks: Vec<PairChunk>,
+    /// Per particle: how far its vertices may have moved since the outer step's start, m
+    /// (during the sub-cycles; see `Separations::covers_unlisted`).
+    moved: Vec<f64>,
+}
+
+/// Fewest candidate pairs per chunk of the parallel pair contacts (a pair costs a few
+/// microseconds; below this the threads' hand-over costs more than they save).
+const PAR_MIN_PAIRS_PER_CHUNK: usize = 16;
+
+/// One pair's contact as [`DemWorld::pair_contact`] leaves it for the sums.
+#[derive(Clone, Debug)]
+struct PairOut {
+    /// Storage indices of the pair (lower id first).
+    i: usize,
+    j: usize,
+    /// History key (id_a, id_b).
+    key: (u64, u64),
+    /// Force (N/m) and torque (N) on a, summed over the regions in their order.
+    fa: Vec2,
+    ta: f64,
+    /// Force (N/m) and torque (N) on b.
+    fb: Vec2,
+    tb: f64,
+    /// Regions that slide.
+    sliding: usize,
+    /// The regions' potentials in the chunk's `potentials`.
+    regions: std::ops::Range<usize>,
+    /// The new contact states in the chunk's `states`.
+    states: std::ops::Range<usize>,
+}
+
+/// The results and work space of one chunk of consecutive candidate pairs (one per chunk,
+/// kept between evaluations so a contact costs no allocation).
+#[derive(Clone, Debug, Default)]
+struct PairChunk {
+    out: Vec<PairOut>,
+    potentials: Vec<f64>,
+    states: Vec<ContactState>,
+    overlap: OverlapScratch,
+    regions: Vec<OverlapRegion>,
+    region: RegionScratch,
+}
+
+impl PairChunk {
+    fn clear(&mut self) {
+        self.out.clear();
+        self.potentials.clear();
+        self.states.clear();
+    }
 }
 
 /// Buffers of [`contact_regions`]: the region matching and the states it makes (copied
@@ -107,9 +158,26 @@ impl DemWorld {
         let mut new_pairs = std::mem::take(&mut sc.pairs_next);
         new_pairs.clear();
         self.wall_contacts(dt, sel, &mut sc, &mut new_walls, &mut tally);
-        self.find_candidate_pairs(mask, &mut sc);
-        tally.stats.candidate_pairs = self.pairs.len();
         let separations = sel.and_then(Selection::separations);
+        // The neighbour list of the outer step when it holds every pair that can touch
+        // (the candidates then come filtered by the separations), else the broad phase.
+        let listed = match (mask, separations) {
+            (Some(m), Some(s))
+                if s.covers_unlisted(self.store.as_slice(), m, &self.settings, &mut sc.moved) =>
+            {
+                // The particles whose forces this evaluation sets (as binned below).
+                sc.binned.clear();
+                sc.binned.extend(sc.order.iter().copied().filter(|&i| m[i]));
+                self.listed_candidate_pairs(m, s, &sc.moved);
+                true
+            }
+            _ => {
+                self.find_candidate_pairs(mask, &mut sc);
+                false
+            }
+        };
+        tally.stats.candidate_pairs = self.pairs.len();
+        let separations = separations.filter(|_| !listed);
         self.pair_contacts(dt, separations, &mut sc, &mut new_pairs, &mut tally);
         self.store_contact_forces(mask, &sc);
         sc.pairs_next = std::mem::replace(&mut self.pair_history, new_pairs);
@@ -225,9 +293,67 @@ impl DemWorld {
         );
     }
 
+    /// The candidate pairs into `self.pairs` from the outer step's neighbour list
+    /// (`separations`, which must [cover](Separations::covers_unlisted) the unlisted pairs
+    /// under `mask`): the listed pairs the broad phase would keep (not both fixed, one
+    /// owned, both flagged) that the separations do not prove apart and whose boxes
+    /// overlap, through the periodic image whose box overlaps (the shift applied to the
+    /// larger id, as [`BroadPhase::pairs_periodic`](crate::dem::broadphase::BroadPhase::pairs_periodic)
+    /// finds it; boxes shorter than half a period overlap through one image at most).
+    /// Sorted by (id_a, id_b) like the broad phase's output, and every pair the broad
+    /// phase would find that can touch is among them, so the contacts and their order of
+    /// accumulation are the same bits; a sub-step costs the list, not a cell list of the
+    /// sub-cycling particles.
+    fn listed_candidate_pairs(&mut self, mask: &[bool], separations: &Separations, moved: &[f64]) {
+        let ps = self.store.as_slice();
+        let lengths = self.settings.periodic.lengths(&self.settings.domain);
+        let ks = |l: f64| -> &'static [f64] {
+            if l > 0.0 {
+                &[-1.0, 0.0, 1.0]
+            } else {
+                &[0.0]
+            }
+        };
+        self.pairs.clear();
+        for &(i, j, gap) in separations.list() {
+            let (a, b) = (&ps[i], &ps[j]);
+            if (a.fixed && b.fixed)
+                || (a.role != Role::Owned && b.role != Role::Owned)
+                || !(mask[i] && mask[j])
+                || Separations::apart_with_gap(ps, i, j, gap, moved)
+            {
+                continue;
+            }
+            'images: for &kx in ks(lengths.x) {
+                for &ky in ks(lengths.y) {
+                    let shift = if kx == 0.0 && ky == 0.0 {
+                        Vec2::zeros()
+                    } else {
+                        Vec2::new(kx * lengths.x, ky * lengths.y)
+                    };
+                    let bj = crate::geometry::Aabb {
+                        min: b.aabb.min + shift,
+                        max: b.aabb.max + shift,
+                    };
+                    if a.aabb.overlaps(&bj) {
+                        self.pairs.push((i, j, shift));
+                        break 'images;
+                    }
+                }
+            }
+        }
+    }
+
     /// The contacts of the candidate pairs `self.pairs` in their order, skipping those the
     /// `separations` prove apart, added to `sc.acc` (to both particles) and `tally`; their
     /// new contact states go into `new_pairs` in increasing key order.
+    ///
+    /// Each pair's contact (clipping, regions, forces; [`DemWorld::pair_contact`]) depends on
+    /// that pair alone, so with more than one rayon thread and enough pairs the pairs are cut
+    /// into consecutive chunks computed in parallel, each into its own [`PairChunk`]; the
+    /// sums are then made on this thread, chunk after chunk, pair after pair, region after
+    /// region: the same additions in the same order as one pass, the same bits for any
+    /// number of threads.
     fn pair_contacts(
         &self,
         dt: f64,
@@ -236,66 +362,131 @@ impl DemWorld {
         new_pairs: &mut ContactHistory,
         tally: &mut Tally,
     ) {
-        let ps = self.store.as_slice();
-        let cp = self.settings.contact;
-        let acc = &mut sc.acc;
-        // The histories are looked up in increasing key order.
-        let mut pair_cursor = 0;
-        for &(i, j, shift) in &self.pairs {
-            if separations.is_some_and(|s| s.apart(ps, i, j, &self.settings)) {
-                continue;
-            }
-            let a = &ps[i];
-            // Through a periodic face: b's image next to a (the pair's geometry, force and
-            // history are those of the shifted pair).
-            let shifted;
-            let b = if shift == Vec2::zeros() {
-                &ps[j]
-            } else {
-                shifted = shifted_copy(&ps[j], shift);
-                &shifted
-            };
-            polygon_overlaps_ccw_into(
-                &a.world_vertices,
-                &b.world_vertices,
-                &mut sc.overlap,
-                &mut sc.regions,
-            );
-            let regions = &sc.regions;
-            if regions.is_empty() {
-                continue;
-            }
-            let key = (a.id, b.id);
-            let old = self.remapped(self.pair_history.get_in_order(key, &mut pair_cursor), a.pos);
-            let mut fa = Vec2::zeros();
-            let mut ta = 0.0;
-            let mut fb = Vec2::zeros();
-            let mut tb = 0.0;
-            let mut sink = |c: RegionContribution| {
-                fa += c.force_a;
-                ta += c.torque_a;
-                fb -= c.force_a;
-                tb += c.torque_b;
-                tally.potential += c.potential;
-                tally.stats.pair_regions += 1;
-                tally.stats.sliding += c.sliding as usize;
-            };
-            contact_regions(
-                &cp,
-                a,
-                Some(b),
-                regions,
-                &old,
-                dt,
-                &mut sink,
-                &mut sc.region,
-            );
-            acc[i].force += fa;
-            acc[i].torque += ta;
-            acc[j].force += fb;
-            acc[j].torque += tb;
-            new_pairs.push_slice(key, &sc.region.states);
+        let pairs = &self.pairs[..];
+        let threads = rayon::current_num_threads();
+        let n_chunks = if threads > 1 && pairs.len() >= 2 * PAR_MIN_PAIRS_PER_CHUNK {
+            (pairs.len() / PAR_MIN_PAIRS_PER_CHUNK).min(4 * threads)
+        } else {
+            1
+        };
+        let size = pairs.len().div_ceil(n_chunks).max(1);
+        if sc.chunks.len() < n_chunks {
+            sc.chunks.resize_with(n_chunks, PairChunk::default);
         }
+        let chunks = &mut sc.chunks[..n_chunks];
+        let one = |c: &mut PairChunk, part: &[(usize, usize, Vec2)]| {
+            c.clear();
+            // The histories are looked up in increasing key order within a chunk.
+            let mut cursor = 0;
+            for &pair in part {
+                self.pair_contact(dt, pair, separations, &mut cursor, c);
+            }
+        };
+        if n_chunks == 1 {
+            one(&mut chunks[0], pairs);
+        } else {
+            use rayon::prelude::*;
+            chunks
+                .par_iter_mut()
+                .zip(pairs.par_chunks(size))
+                .for_each(|(c, part)| one(c, part));
+        }
+        let acc = &mut sc.acc;
+        for c in chunks.iter() {
+            for out in &c.out {
+                for &pot in &c.potentials[out.regions.clone()] {
+                    tally.potential += pot;
+                }
+                tally.stats.pair_regions += out.regions.len();
+                tally.stats.sliding += out.sliding;
+                let (i, j) = (out.i, out.j);
+                acc[i].force += out.fa;
+                acc[i].torque += out.ta;
+                acc[j].force += out.fb;
+                acc[j].torque += out.tb;
+                new_pairs.push_slice(out.key, &c.states[out.states.clone()]);
+            }
+        }
+    }
+
+    /// The contact of one candidate pair `(i, j, shift)` (none if the `separations` prove it
+    /// apart or the polygons do not overlap) appended to `c`: the pair's force and torque
+    /// on each particle summed over its regions in their order, each region's potential,
+    /// and the new contact states; `cursor` is that of
+    /// [`ContactHistory::get_in_order`] for this chunk's lookups.
+    fn pair_contact(
+        &self,
+        dt: f64,
+        (i, j, shift): (usize, usize, Vec2),
+        separations: Option<&Separations>,
+        cursor: &mut usize,
+        c: &mut PairChunk,
+    ) {
+        let ps = self.store.as_slice();
+        if separations.is_some_and(|s| s.apart(ps, i, j, &self.settings)) {
+            return;
+        }
+        let cp = self.settings.contact;
+        let a = &ps[i];
+        // Through a periodic face: b's image next to a (the pair's geometry, force and
+        // history are those of the shifted pair).
+        let shifted;
+        let b = if shift == Vec2::zeros() {
+            &ps[j]
+        } else {
+            shifted = shifted_copy(&ps[j], shift);
+            &shifted
+        };
+        polygon_overlaps_ccw_into(
+            &a.world_vertices,
+            &b.world_vertices,
+            &mut c.overlap,
+            &mut c.regions,
+        );
+        if c.regions.is_empty() {
+            return;
+        }
+        let key = (a.id, b.id);
+        let old = self.remapped(self.pair_history.get_in_order(key, cursor), a.pos);
+        let mut fa = Vec2::zeros();
+        let mut ta = 0.0;
+        let mut fb = Vec2::zeros();
+        let mut tb = 0.0;
+        let mut sliding = 0;
+        let first = c.potentials.len();
+        let potentials = &mut c.potentials;
+        let mut sink = |r: RegionContribution| {
+            fa += r.force_a;
+            ta += r.torque_a;
+            fb -= r.force_a;
+            tb += r.torque_b;
+            potentials.push(r.potential);
+            sliding += r.sliding as usize;
+        };
+        contact_regions(
+            &cp,
+            a,
+            Some(b),
+            &c.regions,
+            &old,
+            dt,
+            &mut sink,
+            &mut c.region,
+        );
+        let s0 = c.states.len();
+        c.states.extend_from_slice(&c.region.states);
+        c.out.push(PairOut {
+            i,
+            j,
+            key,
+            fa,
+            ta,
+            fb,
+            tb,
+            sliding,
+            regions: first..c.potentials.len(),
+            states: s0..c.states.len(),
+        });
     }
 
     /// The accumulated forces of `sc.acc` into the particles' cached `contact_force` and

@@ -10,6 +10,9 @@ use crate::dem::particle::Particle;
 use crate::dem::timestep::{critical_time_step, TimeStepEstimate};
 use crate::geometry::Vec2;
 
+/// Fewest particles a drift runs on several threads for.
+const PAR_MIN_DRIFTS: usize = 64;
+
 impl DemWorld {
     /// Fix the number of sub-cycles per outer step (the parallel layer fixes it from the
     /// whole particle set, so every rank sub-cycles alike whatever particles it holds).
@@ -75,21 +78,24 @@ impl DemWorld {
             .map(|p| (p.pos, p.theta))
             .collect();
         // The particles that cannot touch anything: one step.
-        self.selection = Some(Selection {
-            visit: self.mobile_where(&active, false),
-            sub_cycling: None,
-        });
+        self.selection = Some(Selection::new(
+            self.mobile_where(&active, false),
+            self.store.len(),
+            None,
+        ));
         self.kick(0.5 * dt_outer);
         self.drift(dt_outer);
         self.kick(0.5 * dt_outer);
         // The others: n sub-cycles among themselves.
-        self.selection = Some(Selection {
-            visit: self.mobile_where(&active, true),
-            sub_cycling: Some(SubCycling {
+        let visit = self.mobile_where(&active, true);
+        self.selection = Some(Selection::new(
+            visit,
+            self.store.len(),
+            Some(SubCycling {
                 mask: active,
-                separations: Separations::new(near, gaps, far, start),
+                separations: Separations::new(near, gaps, far, start, |id| self.store.index_of(id)),
             }),
-        });
+        ));
         let mut result = Ok(());
         for _ in 0..n {
             if participate {
@@ -225,8 +231,24 @@ impl DemWorld {
             p.update_geometry();
         };
         let ps = self.store.as_mut_slice();
+        // Each particle's drift is its own: on several threads for many particles (the
+        // vertex update and its sine and cosine are a third of a dense cloud's DEM), the
+        // same bits.
+        let many = |n: usize| n >= PAR_MIN_DRIFTS && rayon::current_num_threads() > 1;
         match self.selection.as_ref() {
+            Some(s) if many(s.visit.len()) => {
+                use rayon::prelude::*;
+                let visit = &s.visits;
+                ps.par_iter_mut()
+                    .enumerate()
+                    .filter(|(i, _)| visit[*i])
+                    .for_each(|(_, p)| one(p));
+            }
             Some(s) => s.visit.iter().for_each(|&i| one(&mut ps[i])),
+            None if many(ps.len()) => {
+                use rayon::prelude::*;
+                ps.par_iter_mut().filter(|p| p.is_mobile()).for_each(one);
+            }
             None => ps.iter_mut().filter(|p| p.is_mobile()).for_each(one),
         }
     }
