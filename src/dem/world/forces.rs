@@ -1,7 +1,10 @@
 //! Contact forces of a [`DemWorld`] at the current positions (paper, Fig. 3, S4–S6): the
-//! wall contacts of each particle, the candidate pairs of the broad phase, the overlap
-//! regions of each pair, and per region the normal force of the energy-conserving law
-//! (paper Eqs. 1–7) with restitution and the tangential spring with its Coulomb cap (Eq. 8).
+//! wall contacts of each particle, the candidate pairs (of the broad phase, or during the
+//! adaptive sub-cycles of the outer step's neighbour list), the overlap regions of each
+//! pair, and per region the normal force of the energy-conserving law (paper Eqs. 1–7)
+//! with restitution and the tangential spring with its Coulomb cap (Eq. 8). The pairs'
+//! contacts run on the rayon threads with the sums made in pair order (the same bits on
+//! any number of threads).
 
 use super::activity::{Selection, Separations};
 use super::diagnostics::ContactStats;
