@@ -466,3 +466,272 @@ fn reused_forcing_state_starts_each_step_from_zero() {
     assert_eq!(bits(&again.2), bits(&fresh.2));
     assert_eq!(bits(&again.3), bits(&fresh.3));
 }
+
+// ---------------------------------------------------------------------------------------
+// The no-slip residual of direct forcing against its closed form.
+//
+// Derivation, from the scheme of src/ibm/forcing/mod.rs (lattice units, h = Δt = 1, ρ = 1
+// everywhere so that ρ_b = ρ(x) = 1): with the slip S_b = U_b − Σ_x u(x) D_b(x), where
+// D_b(x) = δ(x − X_b) δ(y − Y_b),
+//   direct forcing (Eq. 17)       F_b = 2 ρ_b S_b,
+//   spreading (Eqs. 15–16)        f(x) = Σ_b' F_b' D_b'(x) s_b' h,
+//   Guo's half force              Δu(x) = f(x) / (2 ρ(x)),
+// so the interpolated velocity at X_b changes by Σ_x Δu(x) D_b(x) h² = Σ_b' M_bb' S_b' with
+//   M_bb' = s_b' h Σ_x D_b(x) D_b'(x) h²,
+// and one pass maps the slip vector S to (I − M) S (the velocity field is linear in the
+// forces, so iteration k gives (I − M)^k S⁰). For markers whose stencils do not overlap, M
+// is diagonal and each marker's slip is multiplied by 1 − s_b h Σ_x D_b(x)² h² per pass.
+// Halving the force of Eq. 17 (2ρ → ρ) turns the factor into 1 − g_b/2: the assertions
+// below are to round-off, so such a change fails them by O(g_b S_b).
+// ---------------------------------------------------------------------------------------
+
+/// The stencil of a marker at `p` on a periodic `g`, computed here from the kernel's 1D
+/// weight alone (cell (i, j) has its centre at (i + ½, j + ½)): (cell index, D(x − X_b)).
+fn reference_stencil(g: &Grid, kernel: DeltaKernel, p: [f64; 2]) -> Vec<(usize, f64)> {
+    let (i0, j0) = (p[0].floor() as isize, p[1].floor() as isize);
+    let mut out = Vec::new();
+    for dj in -3..=3 {
+        for di in -3..=3 {
+            let (i, j) = (i0 + di, j0 + dj);
+            let w = kernel.weight(i as f64 + 0.5 - p[0]) * kernel.weight(j as f64 + 0.5 - p[1]);
+            if w != 0.0 {
+                let (iw, jw) = (
+                    i.rem_euclid(g.nx as isize) as usize,
+                    j.rem_euclid(g.ny as isize) as usize,
+                );
+                out.push((jw * g.nx + iw, w));
+            }
+        }
+    }
+    out
+}
+
+/// A smooth, non-uniform pre-IBM velocity u* on `g` (lattice units), so that the slips of
+/// the markers differ.
+fn wavy_field(g: &Grid) -> (Vec<f64>, Vec<f64>) {
+    let n = g.nx * g.ny;
+    let (mut ux, mut uy) = (vec![0.0; n], vec![0.0; n]);
+    for j in 0..g.ny {
+        for i in 0..g.nx {
+            let (x, y) = (i as f64 + 0.5, j as f64 + 0.5);
+            ux[j * g.nx + i] = 0.04 + 0.02 * (0.31 * x + 0.17 * y).sin();
+            uy[j * g.nx + i] = -0.01 + 0.015 * (0.23 * x - 0.29 * y).cos();
+        }
+    }
+    (ux, uy)
+}
+
+/// The max marker slip before each of `n_iter` passes and after the last, predicted by the
+/// closed form S^{k+1} = (I − M) S^k with M computed from [`reference_stencil`].
+fn predicted_slips(
+    g: &Grid,
+    kernel: DeltaKernel,
+    pos: &[[f64; 2]],
+    vel: &[[f64; 2]],
+    ds: &[f64],
+    (ux, uy): (&[f64], &[f64]),
+    n_iter: usize,
+) -> Vec<f64> {
+    let st: Vec<_> = pos.iter().map(|&p| reference_stencil(g, kernel, p)).collect();
+    let n = pos.len();
+    let mut m = vec![vec![0.0; n]; n];
+    for b in 0..n {
+        for c in 0..n {
+            let overlap: f64 = st[b]
+                .iter()
+                .map(|&(cell, w)| {
+                    st[c]
+                        .iter()
+                        .filter(|&&(k, _)| k == cell)
+                        .map(|&(_, v)| w * v)
+                        .sum::<f64>()
+                })
+                .sum();
+            m[b][c] = ds[c] * overlap;
+        }
+    }
+    let mut s: Vec<[f64; 2]> = (0..n)
+        .map(|b| {
+            let (mut a, mut c) = (0.0, 0.0);
+            for &(cell, w) in &st[b] {
+                a += ux[cell] * w;
+                c += uy[cell] * w;
+            }
+            [vel[b][0] - a, vel[b][1] - c]
+        })
+        .collect();
+    let max = |s: &[[f64; 2]]| s.iter().map(|v| v[0].hypot(v[1])).fold(0.0, f64::max);
+    let mut out = vec![max(&s)];
+    for _ in 0..n_iter {
+        let next: Vec<[f64; 2]> = (0..n)
+            .map(|b| {
+                let (mut a, mut c) = (s[b][0], s[b][1]);
+                for (k, sk) in s.iter().enumerate() {
+                    a -= m[b][k] * sk[0];
+                    c -= m[b][k] * sk[1];
+                }
+                [a, c]
+            })
+            .collect();
+        s = next;
+        out.push(max(&s));
+    }
+    out
+}
+
+/// `ForcingReport.slip` of `n_iter` passes of the real [`MultiDirectForcing`] on one
+/// periodic block with ρ = 1.
+fn forcing_slips(
+    g: &Grid,
+    kernel: DeltaKernel,
+    pos: &[[f64; 2]],
+    vel: &[[f64; 2]],
+    ds: &[f64],
+    (ux, uy): (&[f64], &[f64]),
+    n_iter: usize,
+) -> Vec<f64> {
+    let mut m = MarkerSet::new();
+    m.push_particle(3, [0.0; 2], pos, vel, ds).unwrap();
+    let rho = vec![1.0; g.nx * g.ny];
+    let fields = WindowFields { ux, uy, rho: &rho };
+    let mut ibm = MultiDirectForcing::new();
+    ibm.begin(Slab::single(*g, 0), kernel, &m, fields).unwrap();
+    let r = ibm
+        .run(fields, n_iter, 0.0, |_, _| Ok::<(), IbmError>(()), |s| s)
+        .unwrap();
+    assert_eq!(r.iterations, n_iter);
+    r.slip
+}
+
+/// Round-off bound of the slip comparisons: both sides sum ≤ 16 products per
+/// interpolation and ≤ 16·(markers) per pass, of values ≤ 0.1, in a different order; 1e-15
+/// (≈ 70 ulp of the slips ~0.03) covers that, while halving the marker force shifts the
+/// slip after one pass by g_b S_b / 2 ≥ 1e-3 here.
+const SLIP_ROUND_OFF: f64 = 1e-15;
+
+/// Markers (arbitrary sub-cell offsets, unequal arc lengths) at least 8 cells apart: no two
+/// stencils overlap for any kernel (support ≤ 4).
+fn isolated_markers() -> (Vec<[f64; 2]>, Vec<[f64; 2]>, Vec<f64>) {
+    let pos = vec![
+        [5.5, 6.5],
+        [14.13, 7.71],
+        [23.92, 5.05],
+        [33.37, 14.5],
+        [6.61, 22.28],
+        [17.0, 31.0],
+        [41.77, 33.19],
+        [28.44, 27.63],
+    ];
+    let vel = (0..pos.len())
+        .map(|k| [0.01 * k as f64 - 0.02, 0.005 * (k as f64).sin()])
+        .collect();
+    let ds = vec![1.0, 0.7, 1.3, 0.45, 0.9, 1.0, 1.15, 0.6];
+    (pos, vel, ds)
+}
+
+#[test]
+fn direct_forcing_slip_of_isolated_markers_shrinks_by_one_minus_s_times_sum_of_squared_weights() {
+    let g = periodic(48, 40);
+    let (ux, uy) = wavy_field(&g);
+    let (pos, vel, ds) = isolated_markers();
+    for kernel in DeltaKernel::ALL {
+        for b in 0..pos.len() {
+            // Closed form for one marker: S^k = (1 − s_b Σ_x D_b(x)²)^k S⁰.
+            let st = reference_stencil(&g, kernel, pos[b]);
+            let sum_d2: f64 = st.iter().map(|&(_, w)| w * w).sum();
+            let factor = 1.0 - ds[b] * sum_d2;
+            let (mut a, mut c) = (0.0, 0.0);
+            for &(cell, w) in &st {
+                a += ux[cell] * w;
+                c += uy[cell] * w;
+            }
+            let s0 = (vel[b][0] - a).hypot(vel[b][1] - c);
+            for n_iter in [1, 2, 5] {
+                let got = forcing_slips(
+                    &g,
+                    kernel,
+                    &pos[b..=b],
+                    &vel[b..=b],
+                    &ds[b..=b],
+                    (&ux, &uy),
+                    n_iter,
+                );
+                for (k, s) in got.iter().enumerate() {
+                    let want = factor.powi(k as i32).abs() * s0;
+                    assert!(
+                        (s - want).abs() <= SLIP_ROUND_OFF,
+                        "{kernel:?} marker {b} (s_b = {}, Σ D² = {sum_d2}): slip after {k} \
+                         of {n_iter} passes {s:e}, closed form {want:e}",
+                        ds[b]
+                    );
+                }
+            }
+        }
+        // All markers at once: the max over markers follows the same per-marker factors.
+        for n_iter in [1, 3] {
+            let got = forcing_slips(&g, kernel, &pos, &vel, &ds, (&ux, &uy), n_iter);
+            let want = predicted_slips(&g, kernel, &pos, &vel, &ds, (&ux, &uy), n_iter);
+            for (k, (s, w)) in got.iter().zip(&want).enumerate() {
+                assert!(
+                    (s - w).abs() <= SLIP_ROUND_OFF,
+                    "{kernel:?}, {} isolated markers, pass {k} of {n_iter}: {s:e} vs {w:e}",
+                    pos.len()
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn direct_forcing_slip_of_overlapping_markers_follows_one_minus_the_overlap_matrix() {
+    // A cluster whose stencils overlap (markers 0.6–1.5 cells apart, as on a particle
+    // surface): the slip follows S ↦ (I − M) S with the off-diagonal overlaps included.
+    let g = periodic(32, 30);
+    let (ux, uy) = wavy_field(&g);
+    let pos = vec![
+        [10.2, 11.3],
+        [11.0, 11.9],
+        [11.7, 12.8],
+        [12.1, 14.0],
+        [13.6, 14.2],
+        [9.3, 12.4],
+    ];
+    let vel: Vec<[f64; 2]> = (0..pos.len())
+        .map(|k| [0.02 - 0.004 * k as f64, 0.003 * k as f64])
+        .collect();
+    let ds = vec![0.8, 0.9, 1.1, 0.7, 1.0, 0.5];
+    for kernel in DeltaKernel::ALL {
+        for n_iter in [1, 2, 4] {
+            let got = forcing_slips(&g, kernel, &pos, &vel, &ds, (&ux, &uy), n_iter);
+            let want = predicted_slips(&g, kernel, &pos, &vel, &ds, (&ux, &uy), n_iter);
+            assert_eq!(got.len(), n_iter + 1);
+            for (k, (s, w)) in got.iter().zip(&want).enumerate() {
+                assert!(
+                    (s - w).abs() <= SLIP_ROUND_OFF,
+                    "{kernel:?} cluster, pass {k} of {n_iter}: {s:e} vs (I − M)^k S⁰ {w:e}"
+                );
+            }
+            // The overlap matters: the diagonal factor alone predicts a different slip.
+            if n_iter == 1 {
+                let alone: f64 = (0..pos.len())
+                    .map(|b| {
+                        forcing_slips(
+                            &g,
+                            kernel,
+                            &pos[b..=b],
+                            &vel[b..=b],
+                            &ds[b..=b],
+                            (&ux, &uy),
+                            1,
+                        )[1]
+                    })
+                    .fold(0.0, f64::max);
+                assert!(
+                    (alone - got[1]).abs() > 1e3 * SLIP_ROUND_OFF,
+                    "{kernel:?}: the cluster does not test the overlap ({alone:e} vs {:e})",
+                    got[1]
+                );
+            }
+        }
+    }
+}
