@@ -4,6 +4,11 @@
 //!
 //! * A run of periodic particles restarted while a particle straddles the periodic face
 //!   ends bit for bit like the uninterrupted run.
+//! * A run restarted while two particles touch with a non-zero tangential spring ends bit
+//!   for bit like the uninterrupted run.
+//! * A touching pair keeps its contact, with its history, while one of its particles
+//!   migrates to another rank: the 2-rank run equals the 1-rank run bit for bit, step by
+//!   step.
 
 mod common;
 use common::*;
@@ -127,5 +132,147 @@ fn restart_of_periodic_particles_straddling_the_face_matches_the_uninterrupted_r
         &full,
         &part,
         "periodic restart (2 → 3 ranks) vs uninterrupted",
+    );
+}
+
+/// 30 × 60 cells of 0.2 mm (walls all round; ν = 2e-5 m²/s, Δt = 0.3 h²/(3ν) = 2e-4 s,
+/// 400 steps): a light 16-gon (id 1, 1300 kg/m³) and a heavy one (id 2, 2500 kg/m³)
+/// 0.1 mm to its right and 2.45 mm above it. The heavy one catches up by step ~80 and then
+/// pushes the light one down and to the left through an oblique, frictional contact (the
+/// gravity's x component breaks the symmetry), so the pair's tangential spring is non-zero
+/// (≈ 3–5e-3 N/m, sticking) from then on; the light one's centroid crosses y = 6 mm, the
+/// face between the two slabs of a 2-rank run (even split, balancing off), at step ~370
+/// while the heavy one stays above it (y ≈ 8.2 mm). Max fluid speed ≈ 0.06 m/s, Mach 0.1.
+const PRESSED_PAIR: &str = r#"
+name = "pressed_pair"
+[domain]
+lx = 0.006
+ly = 0.012
+h = 2.0e-4
+[fluid]
+rho = 1000.0
+nu = 2.0e-5
+tau = 0.8
+[time]
+end = 0.08
+[output]
+interval = 0.04
+particle_interval = 2.0e-4
+[balance]
+every = 0
+[ibm]
+kernel = "roma3"
+[dem]
+contact_law = "hertz"
+kn = 1.0e7
+kt = 1.0e6
+friction = 0.3
+restitution = 0.5
+gravity = [0.2, -9.81]
+[[particles]]
+id = 1
+shape = { kind = "disk", radius = 0.0012, sides = 16 }
+position = [0.0030, 0.0080]
+density = 1300.0
+[[particles]]
+id = 2
+shape = { kind = "disk", radius = 0.0012, sides = 16 }
+position = [0.0031, 0.01045]
+density = 2500.0
+"#;
+
+/// Time step of [`PRESSED_PAIR`] (s) and its number of steps.
+const DT_PAIR: f64 = 2e-4;
+const STEPS_PAIR: u64 = 400;
+/// The face between the slabs of a 2-rank run of [`PRESSED_PAIR`]: row 30 of 60, m.
+const SLAB_FACE_Y: f64 = 30.0 * 2.0e-4;
+
+/// The largest |tangential spring| (N/m) of the pair (1, 2) in a checkpoint's state, or
+/// `None` if the pair is not in contact there.
+fn pair_spring(st: &CouplingState) -> Option<f64> {
+    let states = st.dem.pair_history.get((1, 2));
+    (!states.is_empty()).then(|| states.iter().map(|s| s.spring.norm()).fold(0.0, f64::max))
+}
+
+#[test]
+fn restart_while_a_frictional_contact_is_active_matches_the_uninterrupted_run() {
+    let (d, case) = write_case("ch-pressed-restart", PRESSED_PAIR);
+    let full = d.join("full");
+    let part = d.join("part");
+    run_ok(1, &case, &full, &[]);
+    // Stop at step 200 (t = 0.04 s), mid-contact.
+    run_ok(2, &case, &part, &["--set", "time.end=0.04"]);
+    let st = checkpoint_state(&checkpoint(&part, 200));
+    let spring = pair_spring(&st).expect("the pair is not in contact at the checkpoint");
+    // A spring of the size the contact carries (≈ 4e-3 N/m at step 200), far from zero:
+    // the restart must carry a live friction history, not a fresh contact.
+    assert!(
+        spring > 1e-4,
+        "the pair's tangential spring at the checkpoint is {spring:e} N/m, not active"
+    );
+    run_ok(3, &case, &part, &["--restart", "latest"]);
+    assert_same_run(
+        &full,
+        &part,
+        "restart with an active frictional contact (2 → 3 ranks) vs uninterrupted",
+    );
+}
+
+#[test]
+fn contact_across_a_migration_keeps_its_history_bit_for_bit() {
+    let (d, case) = write_case("ch-pressed-migrate", PRESSED_PAIR);
+    let (one, two) = (d.join("one"), d.join("two"));
+    run_ok(1, &case, &one, &[]);
+    run_ok(2, &case, &two, &[]);
+    assert_same_run(&one, &two, "pressed pair, 2 ranks vs 1 rank");
+    // The step at which particle 1's centroid crosses the slab face (its owner changes
+    // from rank 1 to rank 0) while particle 2 stays above it.
+    let rows = particle_csv_rows(&two);
+    let y_of = |step: u64, id: u64| {
+        rows.iter()
+            .find(|r| r[0] as u64 == step && r[2] as u64 == id)
+            .map(|r| r[4])
+            .unwrap_or_else(|| panic!("no particles.csv row for step {step}, id {id}"))
+    };
+    let cross = (1..=STEPS_PAIR)
+        .find(|&s| y_of(s - 1, 1) >= SLAB_FACE_Y && y_of(s, 1) < SLAB_FACE_Y)
+        .expect("particle 1 never crosses the slab face: no migration to test");
+    assert!(
+        y_of(cross + 3, 2) >= SLAB_FACE_Y,
+        "particle 2 crossed too: the pair would not straddle the ranks"
+    );
+    assert!(cross + 3 <= STEPS_PAIR, "the crossing at step {cross} is too late");
+    // The same runs again to 3 steps past the crossing with a checkpoint every step, the
+    // last 6 kept: each holds the pair history gathered from the particles' owners, so the
+    // contact is seen at every step from 2 before the crossing to 3 after it (the owner
+    // changes at the step after the crossing, when the particles are redistributed).
+    let end = format!("time.end={:e}", (cross + 3) as f64 * DT_PAIR);
+    let every_step = [
+        "--set",
+        &end,
+        "--set",
+        "checkpoint.interval=2e-4",
+        "--set",
+        "checkpoint.keep=6",
+    ];
+    let (one_ck, two_ck) = (d.join("one-ck"), d.join("two-ck"));
+    run_ok(1, &case, &one_ck, &every_step);
+    run_ok(2, &case, &two_ck, &every_step);
+    for s in cross - 2..=cross + 3 {
+        let (a, b) = (
+            checkpoint_state(&checkpoint(&one_ck, s)),
+            checkpoint_state(&checkpoint(&two_ck, s)),
+        );
+        let spring = pair_spring(&b)
+            .unwrap_or_else(|| panic!("2 ranks: no contact of the pair at step {s}"));
+        assert!(spring > 1e-4, "2 ranks, step {s}: spring {spring:e} N/m");
+        assert!(
+            a.dem.pair_history.get((1, 2)) == b.dem.pair_history.get((1, 2)),
+            "step {s} (crossing at {cross}): the pair history differs between 1 and 2 ranks"
+        );
+    }
+    eprintln!(
+        "particle 1 crosses the slab face at step {cross} (t = {:.4} s)",
+        cross as f64 * DT_PAIR
     );
 }
