@@ -16,7 +16,9 @@ use std::sync::OnceLock;
 /// fields (u in m/s, so divide by the lattice speed c = h/Δt; ρ in kg/m³ with the
 /// case's ρ = 1, i.e. the lattice density).
 fn momentum_x(s: &Snapshot, c: f64) -> Vec<f64> {
-    (0..s.nx * s.ny).map(|k| s.rho[k] * s.u[2 * k] / c).collect()
+    (0..s.nx * s.ny)
+        .map(|k| s.rho[k] * s.u[2 * k] / c)
+        .collect()
 }
 
 /// cases/channel.toml shortened to 110 × 41 cells (lx = 11 mm) and run to t = 0.1 s
@@ -253,10 +255,10 @@ fn ramped_inlet_feeds_the_closed_box_exactly_the_mass_of_its_ramp() {
     assert_ok(&o);
     let (nx, ny) = (40usize, BOX_NY);
     let m0 = (nx * ny) as f64; // ρ = 1 at rest everywhere at t = 0
-    // The state at step 50 (the checkpoint's populations f*(x, t_50)): the initial mass
-    // plus the inflow of steps 1..=50. Round-off bound 1e-10: a sum of 800 cells' mass
-    // ≈ 800 errs by at most 800 · ε · 800 ≈ 7e-11, the 50 steps' additions by less;
-    // measured 1.7e-12. One step's inflow is ≈ 1.
+                               // The state at step 50 (the checkpoint's populations f*(x, t_50)): the initial mass
+                               // plus the inflow of steps 1..=50. Round-off bound 1e-10: a sum of 800 cells' mass
+                               // ≈ 800 errs by at most 800 · ε · 800 ≈ 7e-11, the 50 steps' additions by less;
+                               // measured 1.7e-12. One step's inflow is ≈ 1.
     let ck = out.join(polylbm::io::checkpoint::checkpoint_file_name(50));
     let mut r = polylbm::io::H5Reader::open_serial(&ck).unwrap_or_else(|e| panic!("{e}"));
     let mass: f64 = r.read_all::<f64>("populations").unwrap().iter().sum();
@@ -267,7 +269,8 @@ fn ramped_inlet_feeds_the_closed_box_exactly_the_mass_of_its_ramp() {
     );
     // The naive n_y Σ_n u a(n) overestimates by ⅓ row per step, and the inflow of step 51
     // is not yet in: the checkpoint tells them apart.
-    let naive: f64 = m0 + (1..=50).map(box_inflow).sum::<f64>() * ny as f64 / (ny as f64 - 1.0 / 3.0);
+    let naive: f64 =
+        m0 + (1..=50).map(box_inflow).sum::<f64>() * ny as f64 / (ny as f64 - 1.0 / 3.0);
     assert!((mass - naive).abs() > 1e3 * 1e-10);
     // The fields written at step s are the moments of the pre-collision state of step
     // s + 1 (src/lbm/macroscopic.rs: f_i(x) = f_i*(x − c_i) after the halo is filled
@@ -276,7 +279,10 @@ fn ramped_inlet_feeds_the_closed_box_exactly_the_mass_of_its_ramp() {
     // round-off bound.
     let field_mass = |s: u64| read_fields(&out, s).rho.iter().sum::<f64>();
     let mut prev = field_mass(0);
-    assert!((prev - (m0 + box_inflow(1))).abs() < 1e-10, "fields at step 0: {prev}");
+    assert!(
+        (prev - (m0 + box_inflow(1))).abs() < 1e-10,
+        "fields at step 0: {prev}"
+    );
     for s in 1..=50 {
         let m = field_mass(s);
         let d = m - prev;

@@ -241,7 +241,10 @@ fn contact_across_a_migration_keeps_its_history_bit_for_bit() {
         y_of(cross + 3, 2) >= SLAB_FACE_Y,
         "particle 2 crossed too: the pair would not straddle the ranks"
     );
-    assert!(cross + 3 <= STEPS_PAIR, "the crossing at step {cross} is too late");
+    assert!(
+        cross + 3 <= STEPS_PAIR,
+        "the crossing at step {cross} is too late"
+    );
     // The same runs again to 3 steps past the crossing with a checkpoint every step, the
     // last 6 kept: each holds the pair history gathered from the particles' owners, so the
     // contact is seen at every step from 2 before the crossing to 3 after it (the owner

@@ -491,3 +491,61 @@ fn pile_case_settles() {
     );
     assert!(d_end < 0.25 * r_min, "max overlap {d_end} m");
 }
+
+#[path = "common/pile.rs"]
+mod pile;
+
+/// The settled pile of `benches/dem_pile.rs` (built in static equilibrium, see
+/// tests/common/pile.rs), shortened to N = 300 (18 columns, 16 full rows and a top row of
+/// 12) and run 4000 DEM steps after the bench's 50 set-up steps: it must stay at rest.
+///
+/// Criteria: (1) the largest speed at the end < 1 mm/s, the rest criterion of
+/// `pile_case_settles`, and < ½ g t_sim / 100, a hundredth of the mean speed a particle
+/// left unsupported would have over the run (t_sim = the simulated time since the pile was
+/// built); (2) no contact at the Coulomb limit (the construction loads every contact
+/// normally, so friction is never mobilised) at any step; (3) the contacts of the
+/// construction, and only those, all the way: pair contacts 16 × 17 in the rows plus
+/// 12 × 16 + 6 × 15 in the columns = 554, wall contacts 18 on the floor plus 2 × 16 on the
+/// sides = 50 (the top row has 1 µm gaps).
+#[test]
+fn equilibrium_pile_stays_at_rest_without_sliding() {
+    let (mut w, dt) = pile::pile(300);
+    let t0 = w.time() - 50.0 * dt;
+    let mut worst_speed: f64 = 0.0;
+    for _ in 0..4000 {
+        w.step(dt).unwrap();
+        let st = w.stats();
+        assert_eq!(st.sliding, 0, "a contact slides at t = {} s", w.time());
+        assert_eq!(
+            (st.pair_regions, st.wall_regions),
+            (554, 50),
+            "contacts changed at t = {} s",
+            w.time()
+        );
+        let v = w
+            .store()
+            .as_slice()
+            .iter()
+            .map(|p| p.vel.norm())
+            .fold(0.0, f64::max);
+        worst_speed = worst_speed.max(v);
+    }
+    let t_sim = w.time() - t0;
+    let v_end = w
+        .store()
+        .as_slice()
+        .iter()
+        .map(|p| p.vel.norm())
+        .fold(0.0, f64::max);
+    let free = 0.5 * pile::G * t_sim;
+    println!(
+        "dt = {dt:.3e} s, t_sim = {t_sim:.3e} s: final max speed {v_end:.3e} m/s (largest \
+         during the run {worst_speed:.3e}), ½ g t_sim = {free:.3e} m/s"
+    );
+    assert!(v_end < 1e-3, "max speed {v_end} m/s at the end");
+    assert!(
+        v_end < 0.01 * free,
+        "max speed {v_end} m/s ≥ 1 % of ½ g t_sim = {free} m/s"
+    );
+    w.check_inside().unwrap();
+}

@@ -532,7 +532,10 @@ fn predicted_slips(
     (ux, uy): (&[f64], &[f64]),
     n_iter: usize,
 ) -> Vec<f64> {
-    let st: Vec<_> = pos.iter().map(|&p| reference_stencil(g, kernel, p)).collect();
+    let st: Vec<_> = pos
+        .iter()
+        .map(|&p| reference_stencil(g, kernel, p))
+        .collect();
     let n = pos.len();
     let mut m = vec![vec![0.0; n]; n];
     for b in 0..n {
