@@ -94,7 +94,7 @@ fn channel_with_velocity_inlet_and_pressure_outlet_carries_the_inlet_flux_in_eve
     let s = converged_channel();
     let (nx, ny) = (s.nx, s.ny);
     assert_eq!((nx, ny), (110, 41));
-    let j = momentum_x(&s, C_CHANNEL);
+    let j = momentum_x(s, C_CHANNEL);
     let q = inlet_flux(ny, U_INLET);
     // Σ_rows ρu_x of a column is the mean of the mass fluxes across its two faces
     // (pull streaming, bounce-back at the walls returns diagonals within the column), so
@@ -115,7 +115,7 @@ fn channel_with_velocity_inlet_and_pressure_outlet_carries_the_inlet_flux_in_eve
 fn channel_with_velocity_inlet_reaches_the_poiseuille_profile_and_pressure_gradient() {
     let s = converged_channel();
     let (nx, ny) = (s.nx, s.ny);
-    let j = momentum_x(&s, C_CHANNEL);
+    let j = momentum_x(s, C_CHANNEL);
     let up = developed_amplitude(ny, U_INLET);
     let parabola = |r: usize, amp: f64| {
         let y = (r as f64 + 0.5) / ny as f64;
