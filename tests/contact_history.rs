@@ -63,52 +63,6 @@ fn write_case(tag: &str, text: &str) -> (PathBuf, PathBuf) {
     (d, case)
 }
 
-/// 30 × 60 cells of 0.1 mm, walls left/right, periodic bottom/top; a disk (5 cells radius)
-/// 0.8 mm above the bottom moving down at 3 cm/s, and a pentagon higher up, both falling
-/// (the case of tests/particles_periodic.rs, with checkpoints).
-const PERIODIC_FALL: &str = r#"
-name = "periodic_fall"
-[domain]
-lx = 0.003
-ly = 0.006
-h = 1.0e-4
-[fluid]
-rho = 1000.0
-nu = 1.0e-5
-tau = 0.8
-[boundary]
-left = { type = "wall" }
-right = { type = "wall" }
-bottom = { type = "periodic" }
-top = { type = "periodic" }
-[time]
-end = 0.04
-[output]
-interval = 0.04
-particle_interval = 0.001
-[ibm]
-kernel = "roma3"
-[dem]
-contact_law = "hertz"
-kn = 1.0e7
-kt = 1.0e6
-friction = 0.3
-restitution = 0.5
-gravity = [0.0, -9.81]
-[[particles]]
-id = 1
-shape = { kind = "disk", radius = 0.0005, sides = 16 }
-position = [0.0012, 0.0008]
-velocity = [0.0, -0.03]
-density = 3000.0
-[[particles]]
-id = 2
-shape = { kind = "regular", sides = 5, radius = 0.0005 }
-position = [0.0019, 0.0036]
-angle = 0.2
-density = 2500.0
-"#;
-
 #[test]
 fn restart_of_periodic_particles_straddling_the_face_matches_the_uninterrupted_run() {
     let (d, case) = write_case("ch-periodic", PERIODIC_FALL);

@@ -164,6 +164,53 @@ angle = 0.3
 density = 2500.0
 "#;
 
+/// 30 × 60 cells of 0.1 mm, walls left/right, periodic bottom/top; a disk (5 cells radius)
+/// 0.8 mm above the bottom moving down at 3 cm/s, and a pentagon higher up, both falling
+/// Shared by tests/particles_periodic.rs (which turns checkpoints off) and
+/// tests/contact_history.rs (periodic restart).
+pub const PERIODIC_FALL: &str = r#"
+name = "periodic_fall"
+[domain]
+lx = 0.003
+ly = 0.006
+h = 1.0e-4
+[fluid]
+rho = 1000.0
+nu = 1.0e-5
+tau = 0.8
+[boundary]
+left = { type = "wall" }
+right = { type = "wall" }
+bottom = { type = "periodic" }
+top = { type = "periodic" }
+[time]
+end = 0.04
+[output]
+interval = 0.04
+particle_interval = 0.001
+[ibm]
+kernel = "roma3"
+[dem]
+contact_law = "hertz"
+kn = 1.0e7
+kt = 1.0e6
+friction = 0.3
+restitution = 0.5
+gravity = [0.0, -9.81]
+[[particles]]
+id = 1
+shape = { kind = "disk", radius = 0.0005, sides = 16 }
+position = [0.0012, 0.0008]
+velocity = [0.0, -0.03]
+density = 3000.0
+[[particles]]
+id = 2
+shape = { kind = "regular", sides = 5, radius = 0.0005 }
+position = [0.0019, 0.0036]
+angle = 0.2
+density = 2500.0
+"#;
+
 /// The rows of `DIR/particles.csv` as numbers (header skipped), in file order.
 #[allow(dead_code)]
 pub fn particle_csv_rows(dir: &Path) -> Vec<Vec<f64>> {
