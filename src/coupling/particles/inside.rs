@@ -9,15 +9,15 @@ use crate::geometry::Vec2;
 use crate::parallel::Decomposition;
 
 /// One particle image's block of cells for the inside sums: the rows `j0..j1` (global,
-/// own rows of this rank) of the box `i0 .. i0 + ncols` × `phi_j0 ..`, whose cover
-/// fractions start at `phi_at` of the pooled φ buffer (row `phi_j0` first), and whose
-/// row sums go to `res_at ..` of the result buffer.
+/// own rows of this rank) of the box `i0 .. i0 + ncols`, whose cover fractions start at
+/// `phi_at` of the pooled φ buffer (row `j0` first; the block's fractions go on to the
+/// box's top row, above the own rows), and whose row sums go to `res_at ..` of the
+/// result buffer.
 struct Block {
     id: u64,
     dest: usize,
     i0: usize,
     ncols: usize,
-    phi_j0: usize,
     j0: usize,
     j1: usize,
     phi_at: usize,
@@ -33,7 +33,7 @@ struct Block {
 pub(super) struct InsideScratch {
     phi: Vec<f64>,
     res: Vec<[f64; 3]>,
-    items: Vec<(u32, u32, u32)>,
+    items: Vec<(u32, u32)>,
 }
 
 /// Below this many cells (or with one thread) the inside sums run on the calling thread.
@@ -108,7 +108,6 @@ impl ParticleCoupling {
                     dest,
                     i0,
                     ncols,
-                    phi_j0: j0,
                     j0,
                     j1,
                     phi_at: phi_len,
@@ -139,7 +138,7 @@ impl ParticleCoupling {
                 crate::geometry::cell_areas(
                     &b.outline,
                     b.i0 as f64,
-                    b.phi_j0 as f64,
+                    b.j0 as f64,
                     b.ncols,
                     nrows,
                     piece,
@@ -151,8 +150,8 @@ impl ParticleCoupling {
                 pieces.iter_mut().for_each(fill);
             }
         }
-        // Pass 2: the row sums in lattice order: (row, first column, block) bucketed by
-        // row (a counting sort: the rows are the own rows), blocks in order within a row.
+        // Pass 2: the row sums in lattice order: (row, block) bucketed by row (a counting
+        // sort: the rows are the own rows), blocks in order within a row.
         let nrows = y1 - y0;
         let mut start = vec![0u32; nrows + 1];
         for b in &blocks {
@@ -164,11 +163,11 @@ impl ParticleCoupling {
             start[r + 1] += start[r];
         }
         items.clear();
-        items.resize(res_len, (0, 0, 0));
+        items.resize(res_len, (0, 0));
         for (k, b) in blocks.iter().enumerate() {
             for j in b.j0..b.j1 {
                 let at = &mut start[j - y0];
-                items[*at as usize] = (j as u32, b.i0 as u32, k as u32);
+                items[*at as usize] = (j as u32, k as u32);
                 *at += 1;
             }
         }
@@ -176,14 +175,14 @@ impl ParticleCoupling {
             (&self.win_rho, &self.win_ux, &self.win_uy, self.halo);
         // Scratch per thread: the velocities of a row and r_x per column.
         type Scratch = (Vec<[f64; 2]>, Vec<f64>);
-        let row_sum = |&(j, _, k): &(u32, u32, u32), (vel, rxs): &mut Scratch| {
+        let row_sum = |&(j, k): &(u32, u32), (vel, rxs): &mut Scratch| {
             let (b, j) = (&blocks[k as usize], j as usize);
             let c = (j - y0) * nx + b.i0;
             let (cw, cols) = (c + halo * nx, c..c + b.ncols);
             // r_x per column (the same bits as forming it per cell).
             rxs.clear();
             rxs.extend((b.i0..b.i0 + b.ncols).map(|i| i as f64 + 0.5 - b.xc.x));
-            let p0 = b.phi_at + (j - b.phi_j0) * b.ncols;
+            let p0 = b.phi_at + (j - b.j0) * b.ncols;
             let sums = crate::ibm::inside_row_sums(
                 &phi[p0..p0 + b.ncols],
                 &win_rho[cw..],

@@ -296,10 +296,9 @@ impl MultiDirectForcing {
             }
             self.densities_ready = true;
         } else if self.correction_dirty {
-            if !self.densities_ready {
-                self.plan.interpolate_density(fields.rho, &mut self.rho_b)?;
-                self.densities_ready = true;
-            }
+            // Δu is formed only by an iteration, which follows a take_slips: the densities
+            // are this step's.
+            debug_assert!(self.densities_ready, "correction before the first gather");
             self.plan.interpolate_sum(
                 fields.ux,
                 fields.uy,
