@@ -151,8 +151,7 @@ impl Separations {
         gap: f64,
         moved: &[f64],
     ) -> bool {
-        let (a, b) = (&ps[i], &ps[j]);
-        gap - moved[i] - moved[j] > SEPARATION_SLACK * (a.radius + b.radius)
+        clear_of(gap, moved[i], moved[j], &ps[i], &ps[j])
     }
 
     /// Whether particles i and j (storage indices) are provably disjoint now.
@@ -169,9 +168,21 @@ impl Separations {
             Ok(k) => self.gaps[k].1,
             Err(_) => self.far,
         };
-        gap - self.moved(a, i, settings) - self.moved(b, j, settings)
-            > SEPARATION_SLACK * (a.radius + b.radius)
+        clear_of(
+            gap,
+            self.moved(a, i, settings),
+            self.moved(b, j, settings),
+            a,
+            b,
+        )
     }
+}
+
+/// Whether particles `a` and `b`, `gap` (m) apart at the step's start, whose vertices have
+/// since moved at most `da` and `db` (m), are still provably disjoint (the rounding
+/// allowance [`SEPARATION_SLACK`] of their circumradii kept).
+fn clear_of(gap: f64, da: f64, db: f64, a: &Particle, b: &Particle) -> bool {
+    gap - da - db > SEPARATION_SLACK * (a.radius + b.radius)
 }
 
 /// The sub-cycle selection of [`DemWorld::advance_adaptive`], made from its [`Activity`]
