@@ -1,6 +1,6 @@
 //! Particle state through checkpoints, proven on the state itself: the particle state of a
-//! checkpoint (`particles_state`, the JSON of `polylbm::coupling::particles::CouplingState`)
-//! is read back here and shows the configuration the test claims.
+//! checkpoint (the typed `particle_state/` group, read into
+//! `polylbm::coupling::particles::CouplingState`) is read back here and shows the configuration the test claims.
 //!
 //! * A run of periodic particles restarted while a particle straddles the periodic face
 //!   ends bit for bit like the uninterrupted run.
@@ -16,16 +16,10 @@ use common::*;
 use polylbm::coupling::particles::CouplingState;
 use std::path::{Path, PathBuf};
 
-/// The particle state stored in a checkpoint file (unpacked as `coupling::checkpoint`
-/// packs it: the JSON bytes, 8 per u64 word, the byte count in the attribute `bytes`).
+/// The particle state stored in a checkpoint file (the typed datasets of format 3,
+/// read as a restart reads them).
 fn checkpoint_state(path: &Path) -> CouplingState {
-    let mut r = polylbm::io::H5Reader::open_serial(path).unwrap_or_else(|e| panic!("{e}"));
-    let words = r.read_all::<u64>("particles_state").unwrap();
-    let n = r.attr_u64("particles_state", "bytes").unwrap() as usize;
-    let bytes: Vec<u8> = (0..n)
-        .map(|k| (words[k / 8] >> (8 * (k % 8))) as u8)
-        .collect();
-    serde_json::from_slice(&bytes).unwrap()
+    polylbm::coupling::checkpoint::typed::read_coupling_file(path).unwrap_or_else(|e| panic!("{e}"))
 }
 
 fn checkpoint(dir: &Path, step: u64) -> PathBuf {
@@ -232,4 +226,183 @@ fn contact_across_a_migration_keeps_its_history_bit_for_bit() {
         "particle 1 crosses the slab face at step {cross} (t = {:.4} s)",
         cross as f64 * DT_PAIR
     );
+}
+
+/// The fixtures of checkpoint format 2 (the particle state as JSON packed in a `u64`
+/// dataset), written by the binary of 1e7d545 (the last to write that format), which gives
+/// the same bits as today's for these cases.
+fn format2_fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/format2")
+        .join(name)
+}
+
+/// Broke: the particle state was JSON text packed into `uint64`, which h5py cannot read
+/// as arrays (issue #23, item 3). A checkpoint now holds `particle_state/` as typed
+/// datasets: h5py reads the positions as (n, 2) float64 and the pair history's keys as
+/// (k, 2) uint64, and they hold the run's values — the positions equal the particles.csv
+/// rows of the checkpoint's step bit for bit, and the pressed pair's live contact is there.
+#[test]
+fn checkpoint_particle_state_is_typed_arrays_h5py_reads() {
+    let (d, case) = write_case("ch-typed", PRESSED_PAIR);
+    let part = d.join("part");
+    run_ok(1, &case, &part, &["--set", "time.end=0.04"]);
+    let ck = checkpoint(&part, 200);
+    let mut r = polylbm::io::H5Reader::open_serial(&ck).unwrap();
+    let g = polylbm::coupling::checkpoint::typed::GROUP;
+    let ids = r.read_all_u64(&format!("{g}/id")).unwrap();
+    assert_eq!(ids, vec![1, 2]);
+    assert_eq!(r.shape(&format!("{g}/pos")).unwrap(), vec![2, 2]);
+    let pos = r.read_all_f64(&format!("{g}/pos")).unwrap();
+    let rows = particle_csv_rows(&part);
+    for (k, id) in ids.iter().enumerate() {
+        let row = rows
+            .iter()
+            .find(|r| r[0] as u64 == 200 && r[2] as u64 == *id)
+            .expect("a particles.csv row at step 200");
+        assert_eq!(pos[2 * k].to_bits(), row[3].to_bits(), "x of particle {id}");
+        assert_eq!(
+            pos[2 * k + 1].to_bits(),
+            row[4].to_bits(),
+            "y of particle {id}"
+        );
+    }
+    let keys = r.read_all_u64(&format!("{g}/pair_history/keys")).unwrap();
+    assert_eq!(
+        keys,
+        vec![1, 2],
+        "the pressed pair is in contact at step 200"
+    );
+    drop(r);
+    let py = python();
+    let script = format!(
+        "import h5py\nf = h5py.File({:?}, 'r')\ng = f[{g:?}]\n\
+         print(g['pos'].shape, g['pos'].dtype, g['pair_history/keys'].shape, \
+         g['pair_history/keys'].dtype, float(abs(g['pair_history/spring'][...]).max()) > 1e-4)",
+        ck.to_str().unwrap()
+    );
+    let o = std::process::Command::new(&py)
+        .args(["-c", &script])
+        .output()
+        .unwrap();
+    if !o.status.success() && String::from_utf8_lossy(&o.stderr).contains("No module named") {
+        skip(
+            "checkpoint_particle_state_is_typed_arrays_h5py_reads",
+            "no h5py in the Python environment (scripts/test installs it)",
+        );
+        return;
+    }
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let txt = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(txt.trim(), "(2, 2) float64 (1, 2) uint64 True");
+}
+
+/// Broke (would break): format 3 changed how the particle state is stored; checkpoints
+/// of format 2 must still continue a run. The format-2 fixture of the pressed pair at
+/// step 200 reads into the same state, bit for bit, as today's format-3 checkpoint of that
+/// step, and a run restarted from it ends as the uninterrupted run does.
+#[test]
+fn format_2_checkpoint_still_restarts_like_a_format_3_one() {
+    let (d, case) = write_case("ch-format2", PRESSED_PAIR);
+    let (full, part, old) = (d.join("full"), d.join("part"), d.join("old"));
+    run_ok(1, &case, &full, &[]);
+    run_ok(1, &case, &part, &["--set", "time.end=0.04"]);
+    let fixture = format2_fixture("pressed_pair_step200.h5");
+    let json = checkpoint_state(&fixture);
+    let typed = checkpoint_state(&checkpoint(&part, 200));
+    assert!(json.dem == typed.dem, "DEM state: format 2 and 3 differ");
+    let load_bits = |s: &CouplingState| {
+        s.loads
+            .iter()
+            .flat_map(|l| {
+                [
+                    l.force[0].to_bits(),
+                    l.force[1].to_bits(),
+                    l.torque.to_bits(),
+                ]
+            })
+            .collect::<Vec<u64>>()
+    };
+    assert_eq!(load_bits(&json), load_bits(&typed), "loads differ");
+    let inside_bits = |s: &CouplingState| {
+        s.inside_prev.as_ref().map(|v| {
+            v.iter()
+                .flatten()
+                .map(|x| x.to_bits())
+                .collect::<Vec<u64>>()
+        })
+    };
+    assert_eq!(
+        inside_bits(&json),
+        inside_bits(&typed),
+        "inside sums differ"
+    );
+    assert_eq!(json.n_sub, typed.n_sub);
+    assert!(pair_spring(&typed).is_some_and(|s| s > 1e-4));
+    run_ok(2, &case, &old, &["--restart", fixture.to_str().unwrap()]);
+    let step = last_step(&full);
+    assert_eq!(step, last_step(&old));
+    let (fa, fb) = (read_fields(&full, step), read_fields(&old, step));
+    assert!(
+        bits(&fa.u) == bits(&fb.u),
+        "u differs after the format-2 restart"
+    );
+    assert!(
+        bits(&fa.rho) == bits(&fb.rho),
+        "rho differs after the format-2 restart"
+    );
+    let end = |dir: &Path| -> Vec<Vec<u64>> {
+        particle_csv_rows(dir)
+            .into_iter()
+            .filter(|r| r[0] as u64 == STEPS_PAIR)
+            .map(|r| r.iter().map(|x| x.to_bits()).collect())
+            .collect()
+    };
+    assert_eq!(end(&full), end(&old), "the particles at the end differ");
+}
+
+/// Broke (would break): a damaged typed state must be refused naming the dataset, not
+/// loaded. One value of `particle_state/vel` changed in place (the file stays a valid
+/// HDF5 file): the restart fails with one line naming `particle_state/vel`.
+#[test]
+fn damaged_typed_particle_state_is_refused_naming_the_dataset() {
+    let (d, case) = write_case("ch-typed-bad", PRESSED_PAIR);
+    let part = d.join("part");
+    run_ok(1, &case, &part, &["--set", "time.end=0.04"]);
+    let ck = checkpoint(&part, 200);
+    let py = python();
+    let script = format!(
+        "import h5py\nf = h5py.File({:?}, 'r+')\nd = f['particle_state/vel']\nv = d[...]\n\
+         v[0, 0] += 1e-9\nd[...] = v\nf.close()",
+        ck.to_str().unwrap()
+    );
+    let o = std::process::Command::new(&py)
+        .args(["-c", &script])
+        .output()
+        .unwrap();
+    if !o.status.success() && String::from_utf8_lossy(&o.stderr).contains("No module named") {
+        skip(
+            "damaged_typed_particle_state_is_refused_naming_the_dataset",
+            "no h5py in the Python environment (scripts/test installs it)",
+        );
+        return;
+    }
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = mpirun(
+        1,
+        1,
+        &[
+            "run",
+            case.to_str().unwrap(),
+            "--out",
+            d.join("again").to_str().unwrap(),
+            "--restart",
+            ck.to_str().unwrap(),
+        ],
+    );
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("error")).collect();
+    assert_eq!(lines.len(), 1, "{err}");
+    assert!(lines[0].contains("particle_state/vel"), "{err}");
 }

@@ -31,19 +31,15 @@ fn run_mpi(ranks: usize, args: &[String]) {
     assert_ok(&mpirun(ranks, 1, &refs));
 }
 
-/// The DEM state stored in a DEM-only checkpoint (the JSON text packed 8 bytes per u64).
+/// The DEM state stored in a DEM-only checkpoint (the typed datasets of format 3).
 fn dem_state(path: &std::path::Path) -> polylbm::dem::DemState {
-    let mut r = polylbm::io::H5Reader::open_serial(path).unwrap();
+    let r = polylbm::io::H5Reader::open_serial(path).unwrap();
     assert!(
         !r.exists("populations"),
         "a DEM-only checkpoint holds no fluid"
     );
-    let words = r.read_all::<u64>("dem_state").unwrap();
-    let n = r.attr_u64("dem_state", "bytes").unwrap() as usize;
-    let bytes: Vec<u8> = (0..n)
-        .map(|k| (words[k / 8] >> (8 * (k % 8))) as u8)
-        .collect();
-    serde_json::from_slice(&bytes).unwrap()
+    drop(r);
+    polylbm::coupling::checkpoint::typed::read_dem_file(path).unwrap_or_else(|e| panic!("{e}"))
 }
 
 #[test]
@@ -164,4 +160,58 @@ fn summary_of_a_coupled_run_names_every_stage_with_time_where_it_ran() {
         // and the checks between steps.
         assert!(s > 0.0, "stage {name}: {s} s");
     }
+}
+
+/// Broke (would break): checkpoint format 3 stores the DEM state as typed datasets; a
+/// DEM-only checkpoint of format 2 (JSON packed in a `u64` dataset, the fixture written by
+/// the binary of 1e7d545 at t = 0.1 s of `cases/dem_pile.toml`) must still continue the
+/// run. It reads into the same state as today's checkpoint of that step, contacts included,
+/// and the run restarted from it ends in the same state as the uninterrupted one.
+#[test]
+fn format_2_dem_only_checkpoint_still_restarts_like_a_format_3_one() {
+    let fixture = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/format2/dem_pile_step1000.h5");
+    let full = scratch("dor-f2-full");
+    run_mpi(1, &pile_args(full.to_str().unwrap(), 0.12, &[]));
+    let ck = polylbm::io::checkpoint::list_checkpoints(&full);
+    let at = |step: u64| {
+        ck.iter()
+            .find(|(s, _)| *s == step)
+            .map(|(_, p)| p.clone())
+            .unwrap_or_else(|| panic!("no checkpoint of step {step} in {ck:?}"))
+    };
+    let old = dem_state(&fixture);
+    assert!(
+        old.wall_history.iter().count() + old.pair_history.iter().count() > 0,
+        "no contact in the fixture: the test would not exercise the contact histories"
+    );
+    let half = scratch("dor-f2-half");
+    let hs = half.to_str().unwrap();
+    // The uninterrupted run's own checkpoint at step 1000 (format 3), written through a
+    // run of the first half.
+    run_mpi(1, &pile_args(hs, 0.1, &[]));
+    let now = dem_state(
+        &polylbm::io::checkpoint::list_checkpoints(&half)
+            .last()
+            .unwrap()
+            .1,
+    );
+    assert!(
+        old == now,
+        "the format-2 and format-3 states of step 1000 differ"
+    );
+    let again = scratch("dor-f2-again");
+    let fx = fixture.to_str().unwrap();
+    run_mpi(
+        2,
+        &pile_args(again.to_str().unwrap(), 0.12, &["--restart", fx]),
+    );
+    let end = dem_state(&at(1200));
+    let restarted = polylbm::io::checkpoint::list_checkpoints(&again);
+    let (step, path) = restarted.last().expect("a checkpoint at the end");
+    assert_eq!(*step, 1200);
+    assert!(
+        dem_state(path) == end,
+        "the run restarted from format 2 ends elsewhere"
+    );
 }

@@ -12,6 +12,8 @@ use crate::io::checkpoint::{self as ck, CheckpointMeta, CheckpointWriter};
 use crate::io::IoError;
 use crate::parallel::Decomposition;
 
+pub mod typed;
+
 /// Write the checkpoint of `step` (collective); returns its path.
 #[allow(clippy::too_many_arguments)]
 pub fn save(
@@ -40,61 +42,57 @@ pub fn save(
         physics_hash: physics_hash(case),
     };
     // The particle state is gathered from the owners to every rank (collective, before the
-    // file is opened): JSON text (exact float round trip), packed 8 bytes per u64 because
-    // the HDF5 layer writes numeric datasets; an attribute would be limited to 64 KiB.
+    // file is opened) and written as typed datasets ([`typed`]).
     let state = particles.map(|pc| pc.export_state(world));
     let mut w = CheckpointWriter::create(world, dir, &meta, decomp.y0, &pops)?;
     if let Some(state) = state {
-        write_json(&mut w, PARTICLES_STATE, &state)?;
+        typed::write(w.writer(), &state.dem, Some(&state))?;
     }
     Ok(w.finish()?)
 }
 
-/// The dataset of a coupled run's particle state ([`super::particles::CouplingState`]).
+/// The format-1/2 dataset of a coupled run's particle state
+/// ([`super::particles::CouplingState`] as JSON); format 3 writes [`typed`] instead.
 const PARTICLES_STATE: &str = "particles_state";
-/// The dataset of a DEM-only run's state ([`crate::dem::DemState`]).
+/// The format-1/2 dataset of a DEM-only run's state ([`crate::dem::DemState`] as JSON).
 const DEM_STATE: &str = "dem_state";
 
-/// `state` as JSON text (exact float round trip) in the dataset `name`, packed 8 bytes
-/// per u64 because the HDF5 layer writes numeric datasets (an attribute would be limited
-/// to 64 KiB), its length in bytes in the attribute `bytes`. Collective; every rank
-/// passes the same state.
-fn write_json(
-    w: &mut CheckpointWriter,
-    name: &str,
-    state: &impl serde::Serialize,
-) -> Result<(), RunError> {
-    let json = serde_json::to_vec(state).expect("the state serialises");
-    let mut words = vec![0u64; json.len().div_ceil(8)];
-    for (k, b) in json.iter().enumerate() {
-        words[k / 8] |= (*b as u64) << (8 * (k % 8));
-    }
-    let wr = w.writer();
-    wr.write_small_u64(name, &[words.len()], &words)?;
-    wr.write_attr_u64(name, "bytes", json.len() as u64)?;
-    wr.write_attr_u64(name, "crc32", crc32fast::hash(&json) as u64)?;
-    Ok(())
-}
-
-/// Unpack a state written by [`write_json`] (`None` when the dataset is absent), verified
-/// against its `crc32` attribute (absent in format 1). Every rank reads the same bytes, so
-/// every rank reaches the same verdict.
+/// Unpack a format-1/2 state (`None` when the dataset is absent), verified as
+/// [`unpack_json`] says, and parse it.
 fn read_json<T: serde::de::DeserializeOwned>(
     r: &mut crate::io::H5Reader,
     path: &Path,
     name: &str,
 ) -> Result<Option<T>, RunError> {
+    let Some(bytes) = unpack_json(r, path, name).map_err(RunError::BadCheckpoint)? else {
+        return Ok(None);
+    };
+    serde_json::from_slice(&bytes).map(Some).map_err(|e| {
+        RunError::BadCheckpoint(IoError::Corrupt {
+            path: path.to_path_buf(),
+            what: format!("{name} unreadable: {e}"),
+        })
+    })
+}
+
+/// The JSON bytes of a format-1/2 state (`None` when the dataset is absent): packed 8 per
+/// u64 (the HDF5 layer wrote numeric datasets), their count in the attribute `bytes`,
+/// verified against the `crc32` attribute (absent in format 1). Every rank reads the same
+/// bytes, so every rank reaches the same verdict.
+fn unpack_json(
+    r: &mut crate::io::H5Reader,
+    path: &Path,
+    name: &str,
+) -> Result<Option<Vec<u8>>, IoError> {
     if !r.exists(name) {
         return Ok(None);
     }
-    let corrupt = |what: String| {
-        RunError::BadCheckpoint(IoError::Corrupt {
-            path: path.to_path_buf(),
-            what,
-        })
+    let corrupt = |what: String| IoError::Corrupt {
+        path: path.to_path_buf(),
+        what,
     };
-    let words = r.read_all::<u64>(name).map_err(RunError::BadCheckpoint)?;
-    let n = r.attr_u64(name, "bytes").map_err(RunError::BadCheckpoint)? as usize;
+    let words = r.read_all::<u64>(name)?;
+    let n = r.attr_u64(name, "bytes")? as usize;
     if n > words.len() * 8 {
         return Err(corrupt(format!(
             "{name}: {n} bytes announced, {} stored",
@@ -105,14 +103,12 @@ fn read_json<T: serde::de::DeserializeOwned>(
         .map(|k| (words[k / 8] >> (8 * (k % 8))) as u8)
         .collect();
     if r.exists_attr(name, "crc32") {
-        let stored = r.attr_u64(name, "crc32").map_err(RunError::BadCheckpoint)?;
+        let stored = r.attr_u64(name, "crc32")?;
         if stored != crc32fast::hash(&bytes) as u64 {
             return Err(corrupt(format!("{name} fails its checksum")));
         }
     }
-    serde_json::from_slice(&bytes)
-        .map(Some)
-        .map_err(|e| corrupt(format!("{name} unreadable: {e}")))
+    Ok(Some(bytes))
 }
 
 /// The physics hash of `case` ([`crate::config::physics`]).
@@ -196,7 +192,7 @@ pub fn save_dem_only(
         physics_hash: physics_hash(case),
     };
     let mut w = CheckpointWriter::create_without_fluid(world, dir, &meta)?;
-    write_json(&mut w, DEM_STATE, &dem.export_state())?;
+    typed::write(w.writer(), &dem.export_state(), None)?;
     Ok(w.finish()?)
 }
 
@@ -213,7 +209,12 @@ pub fn restore_dem_only(
         path: path.to_path_buf(),
         reason: reason.into(),
     };
-    let state: crate::dem::DemState = read_json(&mut r, path, DEM_STATE)?.ok_or_else(|| {
+    let state: Option<crate::dem::DemState> = if typed::present(&r) {
+        Some(typed::read_dem(&mut r, path).map_err(RunError::BadCheckpoint)?)
+    } else {
+        read_json(&mut r, path, DEM_STATE)?
+    };
+    let state = state.ok_or_else(|| {
         bad("the checkpoint holds a fluid (populations) but the case has fluid.enabled = false")
     })?;
     dem.import_state(&state)
@@ -262,7 +263,11 @@ pub fn restore(
     }
     let pops =
         ck::read_populations(&mut r, decomp.y0, decomp.ny).map_err(RunError::BadCheckpoint)?;
-    let state: Option<super::particles::CouplingState> = read_json(&mut r, path, PARTICLES_STATE)?;
+    let state: Option<super::particles::CouplingState> = if typed::present(&r) {
+        Some(typed::read_coupling(&mut r, path).map_err(RunError::BadCheckpoint)?)
+    } else {
+        read_json(&mut r, path, PARTICLES_STATE)?
+    };
     match (&particles, &state) {
         (Some(_), None) => {
             return Err(RunError::Restart {

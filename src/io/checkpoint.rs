@@ -1,7 +1,7 @@
 //! Checkpoints: `checkpoint_<step>.h5`, everything needed to continue a run bit for bit on
 //! any number of ranks, verified when loaded.
 //!
-//! Layout (all SI where physical; populations in lattice units), format 2:
+//! Layout (all SI where physical; populations in lattice units), format 3:
 //! * `populations` (ny, 9, nx) f64 — the post-collision D2Q9 populations of the last
 //!   completed step, rows split over the ranks exactly as field snapshots are (absent
 //!   in the checkpoint of a DEM-only run, whose `nx` and `ny` are 0);
@@ -11,10 +11,12 @@
 //! * attributes `step`, `time` (s), `nx`, `ny`, `mass0` (initial lattice mass, for the
 //!   drift reported at the end), `git_revision`, `case` (the case as run, TOML text),
 //!   `run_id` (the run that wrote it, see [`super::rundir`]), `physics_hash` (of the case's
-//!   physics parameters, [`crate::config::physics`]), `format` = 2, and `meta_crc`, the
+//!   physics parameters, [`crate::config::physics`]), `format` = 3, and `meta_crc`, the
 //!   CRC-32 of all of them;
-//! * datasets the coupling adds (particle state as packed JSON, with its own `crc32`
-//!   attribute) through [`CheckpointWriter::writer`].
+//! * the group the coupling adds through [`CheckpointWriter::writer`]: the particle state
+//!   as typed datasets, each with its own `crc32` attribute
+//!   (`crate::coupling::checkpoint::typed`). Formats 1 and 2 held it as JSON text packed
+//!   in a `u64` dataset; they still load.
 //!
 //! HDF5's Fletcher32 filter would need chunked datasets, and parallel HDF5 applies filters
 //! only to collective writes of HDF5 ≥ 1.10.2; the stored CRCs work with any layout and
@@ -84,8 +86,10 @@ pub struct CheckpointMeta {
     pub physics_hash: String,
 }
 
-/// The checkpoint format written.
-pub const FORMAT: u64 = 2;
+/// The checkpoint format written: 3 (the particle state as typed datasets,
+/// `crate::coupling::checkpoint::typed`); formats 1 and 2 (the state as packed JSON) still
+/// load.
+pub const FORMAT: u64 = 3;
 
 /// CRC-32 of the little-endian bytes of `v`.
 pub fn crc_f64(v: &[f64]) -> u32 {
@@ -209,10 +213,10 @@ pub fn open_checkpoint(
     let format = r
         .attr_u64("/", "format")
         .map_err(|e| corrupt(format!("no readable format attribute ({e})")))?;
-    if format != 1 && format != FORMAT {
+    if !(1..=FORMAT).contains(&format) {
         return Err(IoError::Format {
             path: path.to_path_buf(),
-            what: format!("checkpoint format {format} is not supported (expected 1 or {FORMAT})"),
+            what: format!("checkpoint format {format} is not supported (expected 1 to {FORMAT})"),
         });
     }
     let read = || -> Result<CheckpointMeta> {
