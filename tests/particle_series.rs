@@ -175,6 +175,9 @@ fn a_coupled_runs_budget_closes_with_the_fluid_work_on_any_rank_count() {
     for ranks in [1, 2] {
         let out = mpirun_case_text(&format!("series-coupled-{ranks}"), TWO_PARTICLES, ranks);
         series.push(read_series(&out));
+        if ranks == 1 {
+            assert_case_attributes(&out);
+        }
     }
     let s = &series[0];
     let gravity = get(s, "energy/gravity");
@@ -194,5 +197,34 @@ fn a_coupled_runs_budget_closes_with_the_fluid_work_on_any_rank_count() {
     }
     for ((name, a), (_, b)) in series[0].iter().zip(&series[1]) {
         assert_eq!(bits(a), bits(b), "{name} differs between 1 and 2 ranks");
+    }
+}
+
+/// Broke: `particles.h5` carried no case (issue #23), so a reader could not tell which run
+/// or which fluid it came from. It now holds the case text as run and the derived values,
+/// as the field files do: `case` parses as TOML naming the case, and `tau`, `nu`,
+/// `rho_fluid` equal the field file's attributes.
+fn assert_case_attributes(dir: &Path) {
+    let f = hdf5::File::open(dir.join("particles.h5")).expect("particles.h5");
+    let text: hdf5::types::VarLenUnicode = f.attr("case").unwrap().read_scalar().unwrap();
+    let parsed: toml::Table = text.as_str().parse().expect("the case attribute is TOML");
+    assert!(parsed.contains_key("name"), "{text}");
+    let fields = std::fs::read_dir(dir)
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .find(|p| {
+            let n = p.file_name().unwrap().to_str().unwrap();
+            n.starts_with("fields_") && n.ends_with(".h5")
+        })
+        .expect("a field file");
+    let g = hdf5::File::open(fields).unwrap();
+    for name in ["tau", "nu", "rho_fluid", "lattice_speed"] {
+        let a: f64 = f.attr(name).unwrap().read_scalar().unwrap();
+        let b: f64 = g.attr(name).unwrap().read_scalar().unwrap();
+        assert_eq!(
+            a.to_bits(),
+            b.to_bits(),
+            "{name}: particles.h5 {a}, fields {b}"
+        );
     }
 }

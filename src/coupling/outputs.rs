@@ -68,12 +68,7 @@ fn png_speed_max(case: &Case, d: &Derived) -> Option<f64> {
     if let Some(v) = case.output.png_speed_max {
         return Some(v);
     }
-    let world = if case.particles.is_empty() {
-        None
-    } else {
-        super::particles::build_world(case).ok()
-    };
-    let (u, _) = super::particles::settling::speed_estimate(case, d, world.as_ref());
+    let (u, _) = super::particles::settling::case_speed_estimate(case, d);
     (u > 0.0).then_some(2.0 * u)
 }
 
@@ -158,7 +153,10 @@ impl<'a> Outputs<'a> {
             start,
         ) {
             (false, _) => None,
-            (true, 0) => Some(io::ParticleSeries::create(series_path)),
+            (true, 0) => Some(io::ParticleSeries::create(series_path).with_case(
+                &case.text,
+                &derived.map(|d| case_values(case, d)).unwrap_or_default(),
+            )),
             (true, s) => Some(io::ParticleSeries::open_for_restart(
                 series_path,
                 s / particle_every * particle_every,

@@ -78,6 +78,9 @@ pub struct ParticleSeries {
     times: Vec<f64>,
     values: Vec<f64>,
     energy: Vec<[f64; 7]>,
+    /// The case attributes of a new file: the case text and the derived values (SI), as
+    /// on the field files ([`super::fields::CaseAttributes`]).
+    case: Option<(String, Vec<(&'static str, f64)>)>,
 }
 
 impl ParticleSeries {
@@ -92,7 +95,18 @@ impl ParticleSeries {
             times: Vec::new(),
             values: Vec::new(),
             energy: Vec::new(),
+            case: None,
         }
+    }
+
+    /// Record the case on the file's root when it is created, as the field files do:
+    /// `case` (the TOML text as run; a longer text goes on in `case_1`, … with
+    /// `case_parts` their number) and one f64 attribute per derived value (e.g. `tau`,
+    /// `nu` m²/s, `rho_fluid` kg/m³). A restarted run keeps the attributes of the file it
+    /// continues.
+    pub fn with_case(mut self, text: &str, values: &[(&'static str, f64)]) -> Self {
+        self.case = Some((text.to_string(), values.to_vec()));
+        self
     }
 
     /// The series of a run restarted from `last_step`: the samples of `path` with
@@ -218,6 +232,10 @@ impl ParticleSeries {
         } else {
             let f = hdf5::File::create(tmp).map_err(|e| h5("cannot create".into(), e))?;
             create_layout(&f, ids).map_err(|e| h5("cannot create the datasets".into(), e))?;
+            if let Some((text, values)) = &self.case {
+                write_case(&f, text, values)
+                    .map_err(|e| h5("cannot write the case attributes".into(), e))?;
+            }
             f
         };
         let (n0, n) = (self.on_disk, self.on_disk + self.steps.len());
@@ -264,6 +282,30 @@ impl ParticleSeries {
         f.flush().map_err(|e| h5("cannot flush".into(), e))?;
         Ok(())
     }
+}
+
+/// The case attributes on the root of `f` (see [`ParticleSeries::with_case`]).
+fn write_case(f: &hdf5::File, text: &str, values: &[(&'static str, f64)]) -> hdf5::Result<()> {
+    let string = |name: &str, s: &str| -> hdf5::Result<()> {
+        let v: hdf5::types::VarLenUnicode = s.replace('\0', "").parse().expect("no NUL");
+        f.new_attr::<hdf5::types::VarLenUnicode>()
+            .create(name)?
+            .write_scalar(&v)
+    };
+    let parts = super::fields::case_parts(text);
+    string("case", parts[0])?;
+    if parts.len() > 1 {
+        f.new_attr::<u64>()
+            .create("case_parts")?
+            .write_scalar(&(parts.len() as u64))?;
+        for (k, p) in parts.iter().enumerate().skip(1) {
+            string(&format!("case_{k}"), p)?;
+        }
+    }
+    for (name, v) in values {
+        f.new_attr::<f64>().create(*name)?.write_scalar(v)?;
+    }
+    Ok(())
 }
 
 /// Samples in the file at `path` (the length of `step`).
