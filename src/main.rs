@@ -295,16 +295,19 @@ fn cmd_run(
     let rank0 = world.rank() == 0;
     if rank0 && case.fluid.enabled {
         let d = Derived::new(&case)?;
+        // The Mach and Reynolds numbers of the largest speed `check` expects, particle
+        // settling included (the lattice's own d.mach sees only the speeds the case sets).
+        let (u, from) = coupling::particles::settling::case_speed_estimate(&case, &d);
         tracing::info!(
-            "case {}: {} × {} cells, h = {:.4e} m, Δt = {:.4e} s, {} steps, Mach ≈ {:.3}, Re ≈ {:.4}; {} ranks × {} threads",
+            "case {}: {} × {} cells, h = {:.4e} m, Δt = {:.4e} s, {} steps, Mach ≈ {:.3}, Re ≈ {:.4} (from {from}); {} ranks × {} threads",
             case.name,
             d.nx,
             d.ny,
             d.h,
             d.dt,
             d.steps,
-            d.mach,
-            d.reynolds,
+            d.vel(u) * 3f64.sqrt(),
+            u * case.domain.lx.min(case.domain.ly) / case.fluid.nu,
             world.size(),
             rayon::current_num_threads()
         );

@@ -121,6 +121,17 @@ pub fn speed_estimate(case: &Case, d: &Derived, world: Option<&DemWorld>) -> (f6
     u
 }
 
+/// [`speed_estimate`] of the case as written (its own particles, built from the case: not a
+/// restarted run's state), for the start-up log's Mach number and the PNG colour scale.
+pub fn case_speed_estimate(case: &Case, d: &Derived) -> (f64, &'static str) {
+    let world = if case.particles.is_empty() {
+        None
+    } else {
+        super::build_world(case).ok()
+    };
+    speed_estimate(case, d, world.as_ref())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
