@@ -25,6 +25,13 @@ KIND is one of
                  Delta p between its front and back from the last fields file (the surface
                  pressure extrapolated from 2 h and 3 h outside, since the immersed boundary
                  smears it over about 2 h), against the featflow reference values.
+  cylinder2d2    Schaefer-Turek 2D-2 (cases/cylinder_schafer_turek_2d2.toml), Re = 100:
+                 once the shedding is periodic (successive lift maxima and periods agree
+                 within --periodic-tol), over the whole periods after: c_D,max, c_L,max,
+                 c_L,min (peaks interpolated by a parabola through the three samples
+                 around each), St = f D/U_mean with f from the lift's upward zero crossings
+                 (interpolated linearly, about the window's mean lift), and the lift's
+                 symmetry |c_L,max + c_L,min|, against the Schaefer-Turek ranges.
 
 OUTDIR holds the run's output: particles.csv (step,time,id,x,y,theta,vx,vy,omega,fx,fy,
 torque; SI, forces per unit depth), summary.json and fields_<step>.h5 (rho (ny, nx) in
@@ -64,13 +71,18 @@ RE_REF = 17.3               # their mean, the target of the 5 % check (on Re_s)
 CD_REF = 5.5795             # Schaefer & Turek 2D-1, featflow
 CL_REF = 0.0106
 DP_REF = 0.11752            # Pa
+# Schaefer & Turek (1996) 2D-2 (Re = 100), Table 4: the ranges of the reference results
+CD_MAX_RANGE_2D2 = (3.22, 3.24)
+CL_MAX_RANGE_2D2 = (0.99, 1.01)
+ST_RANGE_2D2 = (0.295, 0.305)
 
 # ---- defaults per kind (the parameters of the cases in cases/) ----
 DEFAULTS = {
     "sedimentation": dict(diameter=2.5e-3, nu=1.0e-5, rho_f=1000.0, rho_s=1250.0),
     "dkt": dict(diameter=2.0e-3, nu=1.0e-6, rho_f=1000.0),
     "polygons18": dict(diameter=3.0e-3, nu=1.0e-6, rho_f=1000.0),
-    "cylinder": dict(diameter=0.1, nu=1.0e-3, rho_f=1.0),
+    "cylinder": dict(diameter=0.1, nu=1.0e-3, rho_f=1.0, u_mean=0.2),
+    "cylinder2d2": dict(diameter=0.1, nu=1.0e-3, rho_f=1.0, u_mean=1.0),
 }
 
 
@@ -480,6 +492,129 @@ def plot_cylinder(args, p, cd, cl):
 
 
 # ------------------------------------------------------------------------------------------
+# cylinder 2D-2 (periodic shedding)
+# ------------------------------------------------------------------------------------------
+
+def interpolated_peaks(t, y, sign=1.0):
+    """Local extrema of `sign * y` (maxima for +1, minima for -1) as (times, values), each
+    refined by the parabola through the sample and its two neighbours (vertex of the
+    parabola; the sampling error of a peak falls from O(dt) to O(dt^3))."""
+    z = sign * np.asarray(y, float)
+    k = np.nonzero((z[1:-1] > z[:-2]) & (z[1:-1] >= z[2:]))[0] + 1
+    a, b, c = z[k - 1], z[k], z[k + 1]
+    den = a - 2.0 * b + c
+    off = np.where(den != 0.0, 0.5 * (a - c) / np.where(den != 0.0, den, 1.0), 0.0)
+    dt = 0.5 * (t[k + 1] - t[k - 1])
+    return t[k] + off * dt, sign * (b - 0.25 * (a - c) * off)
+
+
+def upward_crossings(t, y, level):
+    """Times where y crosses `level` upwards, interpolated linearly between samples."""
+    z = np.asarray(y, float) - level
+    k = np.nonzero((z[:-1] < 0.0) & (z[1:] >= 0.0))[0]
+    return t[k] - z[k] * (t[k + 1] - t[k]) / (z[k + 1] - z[k])
+
+
+def periodic_window(tmax, vmax, tol, min_periods):
+    """The whole periods over which the lift is periodic: from the first lift maximum after
+    which every two successive maxima differ by at most `tol` and every two successive
+    periods by at most the fraction `tol`, to the last maximum. Returns (t0, t1, periods)
+    or None when fewer than `min_periods` such periods follow."""
+    n = len(tmax)
+    if n < min_periods + 2:
+        return None
+    per = np.diff(tmax)
+    ok_amp = np.abs(np.diff(vmax)) <= tol                       # pairs (i, i+1)
+    ok_per = np.r_[np.abs(np.diff(per)) <= tol * per[1:], True]  # periods (i, i+1)
+    good = ok_amp & ok_per
+    start = n - 1
+    while start > 0 and good[start - 1]:
+        start -= 1
+    periods = n - 1 - start
+    if periods < min_periods:
+        return None
+    return tmax[start], tmax[-1], periods
+
+
+def check_cylinder2d2(args, rep):
+    parts = read_particles(args.outdir)
+    p, cd, cl = cylinder_coefficients(args, parts)
+    t = np.asarray(p["time"], float)
+    if len(t) < 10:
+        raise DataError(f"{args.outdir}: too few rows in particles.csv ({len(t)})")
+    tmax, vmax = interpolated_peaks(t, cl, +1.0)
+    rep.info("cylinder2d2", f"rho = {args.rho_f:g} kg/m^3, U_mean = {args.u_mean:g} m/s, "
+             f"D = {args.diameter:g} m; {len(t)} rows, t = {t[0]:.4g}-{t[-1]:.4g} s, "
+             f"{len(tmax)} lift maxima")
+    win = periodic_window(tmax, vmax, args.periodic_tol, args.min_periods)
+    if not rep.check(win is not None, "periodic",
+                     f"at least {args.min_periods} whole periods with successive lift maxima "
+                     f"within {args.periodic_tol:g} and periods within "
+                     f"{100 * args.periodic_tol:g} %" + ("" if win is not None else
+                     f" not found (last maxima: {', '.join(f'{v:.4f}' for v in vmax[-5:])})")):
+        if args.plot:
+            plot_cylinder2d2(args, t, cd, cl, None)
+        return
+    t0, t1, periods = win
+    w = (t >= t0) & (t <= t1)
+    rep.info("window", f"t = {t0:.4f}-{t1:.4f} s, {periods} whole periods "
+             f"(~{w.sum() / periods:.0f} samples per period)")
+    sel = lambda tt: (tt >= t0) & (tt <= t1)  # noqa: E731
+    cl_max = float(np.max(vmax[sel(tmax)]))
+    tmin, vmin = interpolated_peaks(t, cl, -1.0)
+    cl_min = float(np.min(vmin[sel(tmin)])) if np.any(sel(tmin)) else float(np.min(cl[w]))
+    tdm, vdm = interpolated_peaks(t, cd, +1.0)
+    cd_max = float(np.max(vdm[sel(tdm)])) if np.any(sel(tdm)) else float(np.max(cd[w]))
+    level = float(np.mean(cl[w]))
+    up = upward_crossings(t[w], cl[w], level)
+    if len(up) < 2:
+        rep.check(False, "St", "fewer than two upward zero crossings of the lift in the window")
+        return
+    period = (up[-1] - up[0]) / (len(up) - 1)
+    st = args.diameter / (period * args.u_mean)
+    st_peaks = args.diameter / (float(np.mean(np.diff(tmax[sel(tmax)]))) * args.u_mean)
+
+    def in_range(v, r):
+        return r[0] <= v <= r[1]
+
+    lo, hi = args.cd_max_range
+    rep.check(in_range(cd_max, args.cd_max_range), "c_D,max",
+              f"{cd_max:.4f} in [{lo:g}, {hi:g}]?")
+    lo, hi = args.cl_max_range
+    rep.check(in_range(cl_max, args.cl_max_range), "c_L,max",
+              f"{cl_max:.4f} in [{lo:g}, {hi:g}]?")
+    rep.info("c_L,min", f"{cl_min:.4f}; mean c_L {level:+.4f}, mean c_D "
+             f"{float(np.mean(cd[w])):.4f}")
+    rep.check(abs(cl_max + cl_min) <= args.symmetry_tol, "symmetry",
+              f"|c_L,max + c_L,min| = {abs(cl_max + cl_min):.4f} (limit {args.symmetry_tol:g})")
+    lo, hi = args.st_range
+    rep.check(in_range(st, args.st_range), "St",
+              f"{st:.4f} in [{lo:g}, {hi:g}]? (f = {1.0 / period:.4f} Hz from {len(up)} "
+              f"upward crossings; from the maxima' spacing {st_peaks:.4f})")
+    if args.plot:
+        plot_cylinder2d2(args, t, cd, cl, (t0, t1))
+
+
+def plot_cylinder2d2(args, t, cd, cl, window):
+    plt = pyplot()
+    fig, ax = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    ax[0].plot(t, cd, lw=0.8, label=label(args.outdir))
+    ax[0].axhspan(*args.cd_max_range, color="k", alpha=0.2, label="c_D,max range")
+    ax[0].set_ylabel("drag coefficient c_D")
+    ax[1].plot(t, cl, lw=0.8, label=label(args.outdir))
+    ax[1].axhspan(*args.cl_max_range, color="k", alpha=0.2, label="c_L,max range")
+    ax[1].set_ylabel("lift coefficient c_L")
+    ax[1].set_xlabel("t (s)")
+    for a in ax:
+        if window is not None:
+            a.axvspan(*window, color="tab:green", alpha=0.1)
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8)
+    fig.suptitle("Schäfer-Turek 2D-2: drag and lift (analysis window shaded)")
+    save(fig, args.plot)
+
+
+# ------------------------------------------------------------------------------------------
 # self-test on synthetic runs
 # ------------------------------------------------------------------------------------------
 
@@ -578,6 +713,23 @@ def _fake_cylinder(outdir, cd, cl, dp):
                                                origin_x=h / 2, origin_y=h / 2)))
 
 
+def _fake_cylinder2d2(outdir, cl_amp, st=0.3, cl_off=0.0, grow=1.0, cd_max=3.23):
+    """A shedding run: the lift grows to amplitude `cl_amp` about `cl_off` (e-folding time
+    `grow` s; large: still growing at the end), St = `st`, the drag oscillating at twice
+    the frequency up to `cd_max`; sampled every 2 ms like the case."""
+    u, dd, rho_f = 1.0, 0.1, 1.0
+    f = st * u / dd
+    rows = []
+    for k in range(4001):
+        t = 0.002 * k
+        a = 1.0 - math.exp(-t / grow) if grow < 1.0 else min(1.0, t / 8.0) ** 2
+        cl = cl_off + cl_amp * a * math.sin(2 * math.pi * f * t + 0.3)
+        cd = cd_max - 0.03 - 0.03 * a * math.cos(4 * math.pi * f * t + 0.7)
+        rows.append(dict(step=12 * k, time=t, id=1, x=0.2, y=0.2,
+                         fx=0.5 * rho_f * u * u * dd * cd, fy=0.5 * rho_f * u * u * dd * cl))
+    _write_run(outdir, rows)
+
+
 def self_test():
     """Run every KIND on synthetic runs that must pass and on ones that must fail."""
     import tempfile
@@ -599,8 +751,21 @@ def self_test():
     _fake_polygons18(j("p18_moving"), moving=True)
     _fake_cylinder(j("cyl"), 5.60, 0.011, 0.1180)
     _fake_cylinder(j("cyl_bad"), 5.90, 0.011, 0.1180)
+    _fake_cylinder2d2(j("st2"), 1.0, grow=0.5)
+    _fake_cylinder2d2(j("st2_low"), 0.964, cl_off=-0.016, grow=0.5)
+    _fake_cylinder2d2(j("st2_skew"), 1.0, cl_off=-0.012, grow=0.5)
+    _fake_cylinder2d2(j("st2_slow"), 1.0, st=0.31, grow=0.5)
+    _fake_cylinder2d2(j("st2_growing"), 1.0, grow=2.0)
     plot = j("plot.png")
     cases = [
+        (["cylinder2d2", j("st2"), "--plot", plot], 0),
+        (["cylinder2d2", j("st2_low")], 1),
+        (["cylinder2d2", j("st2_low"), "--cl-max-range", "0.94", "0.99",
+          "--symmetry-tol", "0.04"], 0),
+        (["cylinder2d2", j("st2_skew")], 1),
+        (["cylinder2d2", j("st2_slow")], 1),
+        (["cylinder2d2", j("st2_growing")], 1),
+        (["cylinder2d2", j("missing")], 2),
         (["sedimentation", j("disk")], 0),
         (["sedimentation", j("poly16"), "--compare", j("disk"), "--plot", plot], 0),
         (["sedimentation", j("fast")], 1),
@@ -705,7 +870,8 @@ def parse(argv):
                     help="polygons18: box size, m (default: from the last fields file)")
     ap.add_argument("--expect", type=int, default=18,
                     help="polygons18: number of particles (18; -1 to skip)")
-    ap.add_argument("--u-mean", type=float, default=0.2, help="cylinder: U_mean, m/s (0.2)")
+    ap.add_argument("--u-mean", type=float,
+                    help="cylinder, cylinder2d2: U_mean, m/s (0.2, 1.0)")
     ap.add_argument("--id", type=int, help="cylinder: particle id of the cylinder")
     ap.add_argument("--window", type=float, default=0.1,
                     help="cylinder: fraction of the run averaged at its end (0.1)")
@@ -716,6 +882,22 @@ def parse(argv):
                     help="cylinder: front point, m")
     ap.add_argument("--back", type=float, nargs=2, default=[0.25, 0.2],
                     help="cylinder: back point, m")
+    ap.add_argument("--cd-max-range", type=float, nargs=2, metavar=("LO", "HI"),
+                    default=list(CD_MAX_RANGE_2D2),
+                    help="cylinder2d2: allowed c_D,max (Schaefer-Turek: 3.22 3.24)")
+    ap.add_argument("--cl-max-range", type=float, nargs=2, metavar=("LO", "HI"),
+                    default=list(CL_MAX_RANGE_2D2),
+                    help="cylinder2d2: allowed c_L,max (Schaefer-Turek: 0.99 1.01)")
+    ap.add_argument("--st-range", type=float, nargs=2, metavar=("LO", "HI"),
+                    default=list(ST_RANGE_2D2),
+                    help="cylinder2d2: allowed St (Schaefer-Turek: 0.295 0.305)")
+    ap.add_argument("--symmetry-tol", type=float, default=0.01,
+                    help="cylinder2d2: largest |c_L,max + c_L,min| (0.01)")
+    ap.add_argument("--periodic-tol", type=float, default=2e-3,
+                    help="cylinder2d2: successive lift maxima agree within this (absolute, "
+                         "in c_L) and successive periods within this fraction (2e-3)")
+    ap.add_argument("--min-periods", type=int, default=3,
+                    help="cylinder2d2: whole periodic periods required (3)")
     args = ap.parse_args(argv)
     for key, value in DEFAULTS[args.kind].items():
         if getattr(args, key) is None:
@@ -728,7 +910,11 @@ def parse(argv):
         w = getattr(args, name)
         if w is not None and not w[0] <= w[1]:
             ap.error(f"--{name.replace('_', '-')}: LO must not exceed HI")
-    for name in ("re_tol", "compare_tol", "cd_tol", "dp_tol"):
+    for name in ("cd_max_range", "cl_max_range", "st_range"):
+        lo, hi = getattr(args, name)
+        if not lo <= hi:
+            ap.error(f"--{name.replace('_', '-')}: LO must not exceed HI")
+    for name in ("re_tol", "compare_tol", "cd_tol", "dp_tol", "symmetry_tol", "periodic_tol"):
         if not getattr(args, name) > 0.0:
             ap.error(f"--{name.replace('_', '-')} must be positive")
     return args
@@ -741,7 +927,8 @@ def main(argv=None):
     args = parse(argv)
     rep = Report()
     checks = {"sedimentation": check_sedimentation, "dkt": check_dkt,
-              "polygons18": check_polygons18, "cylinder": check_cylinder}
+              "polygons18": check_polygons18, "cylinder": check_cylinder,
+              "cylinder2d2": check_cylinder2d2}
     try:
         checks[args.kind](args, rep)
     except DataError as e:
