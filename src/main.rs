@@ -658,15 +658,16 @@ fn cmd_check(
         r.line(
             "ibm",
             format!(
-                "kernel {}, {} iteration(s), internal-fluid term {}, virtual mass C_v = {}, markers retracted {} h",
+                "kernel {}, {}, internal-fluid term {}, virtual mass C_v = {}, markers retracted {} h",
                 toml_name(&case.ibm.kernel),
-                case.ibm.iterations,
+                ibm_forcing_text(&case.ibm),
                 if case.ibm.internal_fluid { "on" } else { "off" },
                 case.ibm.virtual_mass,
                 case.ibm.retraction
             ),
         );
         r.set("ibm_kernel", toml_name(&case.ibm.kernel));
+        r.set("ibm_solver", toml_name(&case.ibm.solver));
     }
     let error = (mach > case.limits.mach).then(|| {
         format!(
@@ -919,4 +920,21 @@ fn cmd_info(world: &SimpleCommunicator) -> Result<()> {
         println!("HDF5: {:?}", hdf5::library_version());
     }
     Ok(())
+}
+
+/// How `check` describes the forcing of `[ibm]`: fixed passes, passes to a residual, or the
+/// implicit solve.
+fn ibm_forcing_text(ibm: &polylbm::config::Ibm) -> String {
+    let tol = ibm.slip_tolerance;
+    match (ibm.solver, tol > 0.0) {
+        (polylbm::config::IbmSolver::Implicit, _) => format!(
+            "implicit marker forces (conjugate gradients) to a slip below {tol:e} m/s, at most {} products",
+            ibm.iterations
+        ),
+        (_, true) => format!(
+            "multi-direct forcing to a slip below {tol:e} m/s, at most {} passes",
+            ibm.iterations
+        ),
+        (_, false) => format!("{} iteration(s)", ibm.iterations),
+    }
 }

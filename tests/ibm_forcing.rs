@@ -738,3 +738,117 @@ fn direct_forcing_slip_of_overlapping_markers_follows_one_minus_the_overlap_matr
         }
     }
 }
+
+/// Two 38-marker circles of radius 6 a gap of 1 h apart in a uniform stream (their
+/// stencils overlap in the gap), on one periodic block, the markers and the fields.
+fn touching_pair() -> (Grid, MarkerSet, Vec<f64>, Vec<f64>, Vec<f64>) {
+    let g = periodic(64, 40);
+    let mut m = MarkerSet::new();
+    for (id, c) in [(1u64, [19.3, 19.8]), (2, [32.3, 20.1])] {
+        let pos = circle(c, 6.0, 38);
+        let ds = closed_curve_arc_lengths(&pos);
+        m.push_rigid_particle(id, c, [0.0; 2], 0.0, &pos, &ds)
+            .unwrap();
+    }
+    let n = g.nx * g.ny;
+    // ρ not uniform: A_bb' = Σ D D / ρ(x) is then not the plain overlap matrix.
+    let rho: Vec<f64> = (0..n)
+        .map(|c| 1.0 + 0.02 * ((c % 7) as f64 / 7.0))
+        .collect();
+    (g, m, vec![0.05; n], vec![0.01; n], rho)
+}
+
+/// [`touching_pair`] forced with the gain limit of the coupling on: `run` with a tolerance
+/// (multi-direct passes to a residual, `ibm.slip_tolerance`), or the implicit solve
+/// (`ibm.solver = "implicit"`). Returns the report and the slip measured afresh from the
+/// force field (u* + f/(2ρ) interpolated by a new plan), the largest over the markers.
+fn touching_pair_forced(
+    n_iter: usize,
+    tol: f64,
+    implicit: bool,
+) -> (polylbm::ibm::ForcingReport, f64) {
+    let (g, m, ux, uy, rho) = touching_pair();
+    let fields = WindowFields {
+        ux: &ux,
+        uy: &uy,
+        rho: &rho,
+    };
+    let slab = Slab::single(g, 0);
+    let mut ibm = MultiDirectForcing::new();
+    ibm.set_gain_limit(true);
+    ibm.begin(slab, DeltaKernel::TwoPoint, &m, fields).unwrap();
+    let report = if implicit {
+        ibm.run_implicit(
+            fields,
+            n_iter,
+            tol,
+            |_, _| Ok::<(), IbmError>(()),
+            |s| s,
+            |(_, v): polylbm::ibm::MarkerValues<'_>| {
+                v.iter().fold([0.0; 2], |s, x| [s[0] + x[0], s[1] + x[1]])
+            },
+        )
+        .unwrap()
+    } else {
+        ibm.run(fields, n_iter, tol, |_, _| Ok::<(), IbmError>(()), |s| s)
+            .unwrap()
+    };
+    let (fx, fy) = ibm.force_field();
+    let vx: Vec<f64> = (0..fx.len())
+        .map(|c| ux[c] + fx[c] / (2.0 * rho[c]))
+        .collect();
+    let vy: Vec<f64> = (0..fy.len())
+        .map(|c| uy[c] + fy[c] / (2.0 * rho[c]))
+        .collect();
+    let plan = StencilPlan::new(slab, DeltaKernel::TwoPoint, &m).unwrap();
+    let mut at = vec![[0.0; 2]; plan.len()];
+    plan.interpolate(&vx, &vy, &mut at).unwrap();
+    let slip = at.iter().fold(0.0f64, |s, u| s.max(u[0].hypot(u[1])));
+    (report, slip)
+}
+
+/// The regression of issue #22: three fixed passes leave the slip of a touching pair at
+/// several per cent of the stream; both iterated forcings hold it below the tolerance, as
+/// measured afresh from the force field they leave (not from their own residuals).
+#[test]
+fn slip_tolerance_holds_no_slip_of_a_touching_pair_where_three_passes_do_not() {
+    // 1e-3 of the stream speed 0.051 (lattice units).
+    let tol = 1e-3 * 0.05f64.hypot(0.01);
+    let (fixed, fixed_slip) = touching_pair_forced(3, 0.0, false);
+    assert!(
+        fixed_slip > 10.0 * tol,
+        "three passes hold the slip: {fixed:?}"
+    );
+    assert!(
+        (fixed.slip[3] - fixed_slip).abs() < 1e-12,
+        "{fixed:?} vs {fixed_slip}"
+    );
+    let (mdf, mdf_slip) = touching_pair_forced(2000, tol, false);
+    assert!(mdf.iterations < 2000, "cap reached: {:?}", mdf.slip.last());
+    assert!(
+        mdf_slip < tol,
+        "multi-direct: measured slip {mdf_slip} ≥ {tol}"
+    );
+    // The gain limit: the slip falls at every pass, also where stencils overlap.
+    for w in mdf.slip.windows(2) {
+        assert!(w[1] < w[0], "not monotone: {:?}", mdf.slip);
+    }
+    let (cg, cg_slip) = touching_pair_forced(200, tol, true);
+    assert!(cg.iterations < 200, "cap reached: {:?}", cg.slip.last());
+    // The CG residual is recursive; the slip of the force field it leaves agrees with it
+    // to round-off.
+    assert!(
+        cg_slip < tol * (1.0 + 1e-6),
+        "implicit: measured slip {cg_slip} ≥ {tol}"
+    );
+    assert!(
+        cg.iterations < mdf.iterations,
+        "CG took {} products, multi-direct {} passes",
+        cg.iterations,
+        mdf.iterations
+    );
+    eprintln!(
+        "touching pair, slip ≤ {tol:.2e}: multi-direct {} passes, CG {} products; 3 passes leave {fixed_slip:.2e}",
+        mdf.iterations, cg.iterations
+    );
+}

@@ -129,3 +129,44 @@ fn peskin4_kernel_runs_bit_identically_on_1_and_3_ranks_and_drags_like_roma3() {
         100.0 * df
     );
 }
+
+/// The iterated forcings of `ibm.slip_tolerance` on [`TWO_PARTICLES`] (touching, crossing
+/// slab faces): multi-direct passes to a residual and the implicit solve (conjugate
+/// gradients with dot products over all markers) each give the same bits on 1 rank, 2 ranks × 2 threads and 3
+/// ranks; they must change the run against three fixed passes, and the summary must
+/// report the solve converged (no step at the cap) to below the tolerance.
+#[test]
+fn iterated_and_implicit_forcing_are_bit_identical_on_1_2_3_ranks() {
+    let case = case_file("ibm-tol", TWO_PARTICLES);
+    let (fixed, _) = run_particle_case(
+        "ibm-tol-fixed",
+        &case,
+        &["ibm.iterations=3", "time.end=0.05"],
+        1,
+    );
+    for (tag, solver) in [("ibm-tol-mdf", "multi_direct"), ("ibm-tol-cg", "implicit")] {
+        let solver_set = format!("ibm.solver=\"{solver}\"");
+        let sets = [
+            "ibm.iterations=200",
+            "ibm.slip_tolerance=1e-4",
+            solver_set.as_str(),
+            "time.end=0.05",
+        ];
+        let (one, summary) = run_particle_case(tag, &case, &sets, 1);
+        assert!(
+            one.0 != fixed.0,
+            "{solver}: the same particles.csv as 3 fixed passes"
+        );
+        let f = summary.ibm_forcing.expect("summary.json: ibm_forcing");
+        assert_eq!(f.capped_steps, 0, "{solver}: {f:?}");
+        // m/s: the tolerance 1e-4 m/s (lattice 1e-4 · 4e-4 / 2e-4).
+        assert!(f.max_final_slip < 1e-4, "{solver}: {f:?}");
+        assert!(f.mean_passes > 3.0, "{solver}: {f:?}");
+        let (t2, _) = run_particle_case_threads(tag, &case, &sets, 2, 2);
+        assert_same(&one, &t2, &format!("{solver} on 2 ranks × 2 threads vs 1"));
+        for ranks in [3] {
+            let (r, _) = run_particle_case(tag, &case, &sets, ranks);
+            assert_same(&one, &r, &format!("{solver} on {ranks} ranks vs 1"));
+        }
+    }
+}

@@ -305,6 +305,7 @@ fn summary_json_is_written_atomically() {
         mass_drift: 0.0,
         ended_normally: true,
         message: Some("ok".into()),
+        ibm_forcing: None,
     };
     write_summary(&p, &s).unwrap();
     assert_eq!(RunSummary::read(&p).unwrap(), s);

@@ -139,9 +139,27 @@ pub struct Ibm {
     /// Largest marker spacing in lattice spacings (used without `markers_per_edge`).
     #[serde(default = "one_f")]
     pub marker_spacing: f64,
-    /// Multi-direct forcing iterations (1: the paper's direct forcing).
+    /// Multi-direct forcing iterations (1: the paper's direct forcing). With
+    /// `slip_tolerance` > 0 this is the cap on the passes of a step.
     #[serde(default = "one_u")]
     pub iterations: usize,
+    /// Multi-direct forcing iterated to a residual (m/s): the passes of a step stop once the
+    /// largest marker slip max_b |U_b − u(X_b)| over all markers and ranks, u the velocity
+    /// the collision will see (u* plus Guo's half force of the IBM force so far), is below
+    /// this, or after `iterations` passes. 0 (the default): always `iterations` passes (the
+    /// paper's direct forcing with 1). Each pass is a Richardson step on the markers' linear
+    /// system M F = S (M_bb' = s_b' h Σ_x D(x − X_b) D(x − X_b'), kept ≤ 1 by the gain
+    /// limit), so the passes converge to the implicit solution (Pinelli et al. 2010,
+    /// J. Comput. Phys. 229, 9073) as the tolerance goes to 0.
+    #[serde(default)]
+    pub slip_tolerance: f64,
+    /// How the marker forces are found: "multi_direct" (the default: `iterations` passes
+    /// of direct forcing, paper Eq. 17, or fewer with `slip_tolerance`) or "implicit" (the
+    /// markers' linear system A q = S solved by conjugate gradients until the largest
+    /// marker slip is below `slip_tolerance`, at most `iterations` products; see
+    /// `ibm::forcing::multi_direct::implicit`).
+    #[serde(default)]
+    pub solver: IbmSolver,
     /// Keep the internal-fluid term ρ_f A_p dU/dt explicitly (lagged), needed for density
     /// ratios near 1.
     #[serde(default = "yes")]
@@ -168,6 +186,19 @@ pub struct Ibm {
     pub retraction: f64,
 }
 
+/// `ibm.solver`: how the marker forces of a step are found.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum IbmSolver {
+    /// Multi-direct forcing: `ibm.iterations` passes of paper Eq. 17 (fewer with
+    /// `ibm.slip_tolerance`).
+    #[default]
+    MultiDirect,
+    /// The no-slip system of the markers solved by conjugate gradients to
+    /// `ibm.slip_tolerance` (at most `ibm.iterations` products).
+    Implicit,
+}
+
 fn two_point() -> crate::ibm::DeltaKernel {
     crate::ibm::DeltaKernel::TwoPoint
 }
@@ -185,6 +216,8 @@ impl Default for Ibm {
             markers_per_edge: None,
             marker_spacing: 1.0,
             iterations: 1,
+            slip_tolerance: 0.0,
+            solver: IbmSolver::default(),
             internal_fluid: true,
             virtual_mass: 1.0,
             retraction: 0.0,
@@ -803,6 +836,13 @@ impl Case {
         }
         if self.ibm.iterations == 0 {
             return Err(bad("ibm.iterations", 0, "must be ≥ 1"));
+        }
+        if !(self.ibm.slip_tolerance.is_finite() && self.ibm.slip_tolerance >= 0.0) {
+            return Err(bad(
+                "ibm.slip_tolerance",
+                self.ibm.slip_tolerance,
+                "must be ≥ 0 (m/s; 0: a fixed ibm.iterations passes)",
+            ));
         }
         if !(self.limits.max_overlap > 0.0 && self.limits.max_overlap <= 1.0) {
             return Err(bad(

@@ -486,6 +486,7 @@ impl<'a> Outputs<'a> {
                 mass_drift: drift,
                 ended_normally: ok,
                 message,
+                ibm_forcing: stepper.coupling().and_then(|pc| pc.forcing_summary()),
             };
             io::write_summary(self.dir.join("summary.json"), &s)?;
         }

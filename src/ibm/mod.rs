@@ -25,7 +25,7 @@ mod loads;
 mod markers;
 
 pub use forcing::{
-    direct_forcing, velocity_correction, ForcingParams, ForcingReport, HomeForce,
+    direct_forcing, velocity_correction, ForcingParams, ForcingReport, HomeForce, MarkerValues,
     MultiDirectForcing, StencilPlan, WindowFields,
 };
 pub use grid::{Grid, Rows, Slab};

@@ -36,7 +36,7 @@ pub use fields::{
 pub use h5::{H5Reader, H5Scalar, H5Writer, TransferMode};
 pub use rundir::{ClaimMode, RunDir};
 pub use series::ParticleSeries;
-pub use summary::{write_summary, RunSummary, StageSeconds};
+pub use summary::{write_summary, IbmForcingSummary, RunSummary, StageSeconds};
 pub use xdmf::XdmfSeries;
 
 /// Errors of the `io` module. Every variant names the file or directory concerned, so the

@@ -46,6 +46,26 @@ pub struct RunSummary {
     /// for DEM-only runs.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub stage_seconds: Vec<StageSeconds>,
+    /// What the multi-direct forcing iterated to a residual did (`ibm.slip_tolerance` > 0;
+    /// absent otherwise).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ibm_forcing: Option<IbmForcingSummary>,
+}
+
+/// The passes of the multi-direct forcing iterated to a residual over a run
+/// (`ibm.slip_tolerance`), the same on every rank.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct IbmForcingSummary {
+    /// Coupled steps forced in this run (since the start or restart).
+    pub steps: u64,
+    /// Mean forcing passes per step.
+    pub mean_passes: f64,
+    /// Most passes of one step.
+    pub max_passes: u64,
+    /// Steps that ended at the cap `ibm.iterations` with the slip still above the tolerance.
+    pub capped_steps: u64,
+    /// Largest final max-marker slip of a step (m/s).
+    pub max_final_slip: f64,
 }
 
 /// Wall time one rank spent in each stage of the time loop, s. The stages follow the
@@ -161,6 +181,7 @@ mod tests {
             mass_drift: -1.5e-12,
             ended_normally: true,
             message: None,
+            ibm_forcing: None,
         }
     }
 

@@ -98,6 +98,29 @@ pub fn all_gather_f64(comm: &SimpleCommunicator, local: &[f64]) -> Vec<f64> {
     all
 }
 
+/// Per component, the sum over the markers of all ranks of `values` (one pair per marker
+/// key (particle id, marker index); every key on exactly one rank), formed in key order on
+/// every rank: the same bits for any decomposition (the dot products of the implicit IBM
+/// solve, `ibm::MultiDirectForcing::run_implicit`). Collective.
+pub fn marker_sum(comm: &SimpleCommunicator, keys: &[(u64, u32)], values: &[[f64; 2]]) -> [f64; 2] {
+    let mut local = Vec::with_capacity(4 * keys.len());
+    for (k, v) in keys.iter().zip(values) {
+        local.extend_from_slice(&[k.0 as f64, k.1 as f64, v[0], v[1]]);
+    }
+    let all = if comm.size() == 1 {
+        local
+    } else {
+        all_gather_f64(comm, &local)
+    };
+    let mut rows: Vec<&[f64]> = all.chunks_exact(4).collect();
+    let key = |r: &[f64]| (r[0] as u64, r[1] as u64);
+    if !rows.windows(2).all(|w| key(w[0]) <= key(w[1])) {
+        rows.sort_by_key(|r| key(r));
+    }
+    rows.iter()
+        .fold([0.0; 2], |s, r| [s[0] + r[2], s[1] + r[3]])
+}
+
 /// Sum of per-rank values computed in a rank-count-independent way: every rank sends its
 /// per-row partial sums to all, and the sum runs over global rows in order. Bit-identical
 /// for any decomposition (used for the mass drift reported in `summary.json`).

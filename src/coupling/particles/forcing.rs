@@ -102,19 +102,40 @@ impl ParticleCoupling {
             rho: &self.win_rho,
         };
         self.mdf.begin(slab, self.kernel, &self.markers, fw)?;
-        self.mdf
-            .run_fixed::<crate::ibm::IbmError>(fw, self.iterations, |dux, duy| {
-                parallel::exchange_window_rows(
-                    world,
-                    decomp,
-                    nx,
-                    halo,
-                    &mut [dux, duy],
-                    partners,
-                    idle,
-                );
-                Ok(())
-            })?;
+        let exchange = |dux: &mut [f64], duy: &mut [f64]| {
+            parallel::exchange_window_rows(
+                world,
+                decomp,
+                nx,
+                halo,
+                &mut [dux, duy],
+                partners,
+                idle,
+            );
+            Ok::<(), crate::ibm::IbmError>(())
+        };
+        if self.slip_tolerance > 0.0 || self.implicit {
+            // Iterated to a residual: every rank forms the same global max slip (max is
+            // exact whatever the order), so all stop after the same pass.
+            let (n, tol) = (self.iterations, self.slip_tolerance);
+            let max = |s| parallel::max_f64(world, s);
+            let report = if self.implicit {
+                let sum =
+                    |(keys, v): crate::ibm::MarkerValues<'_>| parallel::marker_sum(world, keys, v);
+                self.mdf.run_implicit(fw, n, tol, exchange, max, sum)?
+            } else {
+                self.mdf.run(fw, n, tol, exchange, max)?
+            };
+            let st = &mut self.forcing_stats;
+            let last = report.slip.last().copied().unwrap_or(0.0);
+            st.steps += 1;
+            st.passes += report.iterations as u64;
+            st.max_passes = st.max_passes.max(report.iterations);
+            st.capped += u64::from(last >= self.slip_tolerance);
+            st.max_final_slip = st.max_final_slip.max(last);
+        } else {
+            self.mdf.run_fixed(fw, self.iterations, exchange)?;
+        }
         // The force field is zero outside the cells spread to (within `near`).
         *out = self.mdf.take_force_field();
         let me = mpi::traits::Communicator::rank(world) as usize;

@@ -78,6 +78,22 @@ pub enum ParticleError {
     },
 }
 
+/// What the iterated multi-direct forcing (`ibm.slip_tolerance` > 0) did over the steps
+/// run so far (all ranks hold the same figures: the slip is reduced over the ranks).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ForcingStats {
+    /// Coupled steps forced.
+    pub steps: u64,
+    /// Forcing passes summed over those steps.
+    pub passes: u64,
+    /// Most passes of one step.
+    pub max_passes: usize,
+    /// Steps that stopped at the cap `ibm.iterations` with the slip still ≥ the tolerance.
+    pub capped: u64,
+    /// Largest final max-marker slip of a step (lattice units, |U_b − u(X_b)| h⁻¹ Δt).
+    pub max_final_slip: f64,
+}
+
 /// Particles coupled to the fluid through the immersed boundary method, distributed over
 /// the ranks (see [`crate::parallel::particles`]): each rank holds the particles it owns
 /// and ghost copies of those its slab, its IBM stencils or its owned particles' contacts
@@ -95,7 +111,14 @@ pub struct ParticleCoupling {
     /// Ids held here (owned and ghosts), increasing.
     local_ids: Vec<u64>,
     kernel: DeltaKernel,
+    /// Forcing passes per step (with `slip_tolerance` > 0: their cap).
     iterations: usize,
+    /// `ibm.slip_tolerance` in lattice units (slip · Δt / h); 0: a fixed `iterations`.
+    slip_tolerance: f64,
+    /// Whether the marker forces are solved implicitly (`ibm.solver = "implicit"`).
+    implicit: bool,
+    /// Forcing passes and largest final slip (lattice units) over the steps run so far.
+    pub forcing_stats: ForcingStats,
     internal_fluid: bool,
     scales: LatticeScales,
     h: f64,
@@ -125,6 +148,21 @@ pub struct ParticleCoupling {
     /// for hundreds of particles, which the allocator would map and zero afresh at every
     /// step), the row sums and the rows in lattice order.
     inside_scratch: inside::InsideScratch,
+}
+
+impl ParticleCoupling {
+    /// The forcing passes of this run for `summary.json` (`ibm.slip_tolerance` > 0 only),
+    /// the slip in m/s.
+    pub fn forcing_summary(&self) -> Option<crate::io::IbmForcingSummary> {
+        let st = &self.forcing_stats;
+        (self.slip_tolerance > 0.0 || self.implicit).then(|| crate::io::IbmForcingSummary {
+            steps: st.steps,
+            mean_passes: st.passes as f64 / st.steps.max(1) as f64,
+            max_passes: st.max_passes as u64,
+            capped_steps: st.capped,
+            max_final_slip: st.max_final_slip * self.h / self.dt,
+        })
+    }
 }
 
 /// Body-frame markers moved inward by `r` (m) after Breugem (2012) (`ibm.retraction`, see
@@ -218,6 +256,9 @@ impl ParticleCoupling {
             local_ids: Vec::new(),
             kernel,
             iterations: case.ibm.iterations,
+            slip_tolerance: case.ibm.slip_tolerance * derived.dt / h,
+            implicit: case.ibm.solver == crate::config::IbmSolver::Implicit,
+            forcing_stats: ForcingStats::default(),
             internal_fluid: case.ibm.internal_fluid,
             scales: LatticeScales {
                 h,

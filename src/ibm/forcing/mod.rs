@@ -43,7 +43,7 @@ mod multi_direct;
 mod spreading;
 mod stencil;
 
-pub use multi_direct::MultiDirectForcing;
+pub use multi_direct::{MarkerValues, MultiDirectForcing};
 pub use stencil::StencilPlan;
 
 /// The fluid fields on a rank's window of rows (own rows plus halo, see

@@ -5,6 +5,9 @@
 
 use rayon::prelude::*;
 
+mod implicit;
+pub use implicit::MarkerValues;
+
 use super::stencil::StencilPlan;
 use super::{direct_forcing, ForcingReport, HomeForce, WindowFields};
 use crate::ibm::grid::Slab;

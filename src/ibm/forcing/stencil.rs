@@ -491,6 +491,11 @@ impl StencilPlan {
         self.support[k]
     }
 
+    /// Arc length s_b h of active marker `k` (lattice units), the weight of its spread force.
+    pub fn arc_length(&self, k: usize) -> f64 {
+        with_entries!(&self.entries, |v| v[k].ds)
+    }
+
     /// Call `f(column)` for every cell of own row `r` that spreading writes (a cell may
     /// come more than once).
     pub(super) fn for_row_cells(&self, r: usize, mut f: impl FnMut(usize)) {
