@@ -130,28 +130,42 @@ fn peskin4_kernel_runs_bit_identically_on_1_and_3_ranks_and_drags_like_roma3() {
     );
 }
 
-/// The iterated forcings of `ibm.slip_tolerance` on [`TWO_PARTICLES`] (touching, crossing
-/// slab faces): multi-direct passes to a residual and the implicit solve (conjugate
-/// gradients with dot products over all markers) each give the same bits on 1 rank, 2 ranks × 2 threads and 3
-/// ranks; they must change the run against three fixed passes, and the summary must
-/// report the solve converged (no step at the cap) to below the tolerance.
+/// The Schäfer–Turek 2D-2 case at D/h = 10 (h = 1 cm, 220 × 41 cells, τ = 0.52: lattice
+/// U_max 0.1; a 32-gon, markers 0.98 h apart), 150 steps from an impulsive start: on
+/// 3 ranks the cylinder (10 rows) crosses both slab faces. Multi-direct passes take 350 per
+/// step on average to reach the tolerance, conjugate gradients 10.
+fn cylinder_2d2_coarse() -> (std::path::PathBuf, Vec<&'static str>) {
+    let case = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("cases")
+        .join("cylinder_schafer_turek_2d2.toml");
+    let sets = vec![
+        "domain.h=1e-2",
+        "fluid.tau=0.52",
+        "particles[0].shape.sides=32",
+        "time.end=0.1",
+        // An impulsive start: the slip is large from the first step.
+        "boundary.left.ramp=0",
+        "output.particle_interval=6.666666666666667e-3",
+    ];
+    (case, sets)
+}
+
+/// The iterated forcings of `ibm.slip_tolerance` on a fixed cylinder whose stencils cross
+/// slab faces: multi-direct passes to a residual and the implicit solve (conjugate
+/// gradients with dot products over all markers) each give the same bits on 1 rank,
+/// 2 ranks × 2 threads and 3 ranks; they must change the run against the case's three
+/// fixed passes, and the summary must report every step converged (none at the cap) to
+/// below the tolerance, with more passes than three.
 #[test]
 fn iterated_and_implicit_forcing_are_bit_identical_on_1_2_3_ranks() {
-    let case = case_file("ibm-tol", TWO_PARTICLES);
-    let (fixed, _) = run_particle_case(
-        "ibm-tol-fixed",
-        &case,
-        &["ibm.iterations=3", "time.end=0.05"],
-        1,
-    );
+    let (case, base) = cylinder_2d2_coarse();
+    let (fixed, _) = run_particle_case("ibm-tol-fixed", &case, &base, 1);
     for (tag, solver) in [("ibm-tol-mdf", "multi_direct"), ("ibm-tol-cg", "implicit")] {
         let solver_set = format!("ibm.solver=\"{solver}\"");
-        let sets = [
-            "ibm.iterations=200",
-            "ibm.slip_tolerance=1e-4",
-            solver_set.as_str(),
-            "time.end=0.05",
-        ];
+        let mut sets = base.clone();
+        // 1e-4 m/s: 1e-4 of U_mean (lattice 6.7e-6).
+        sets.extend(["ibm.iterations=2000", "ibm.slip_tolerance=1e-4"]);
+        sets.push(solver_set.as_str());
         let (one, summary) = run_particle_case(tag, &case, &sets, 1);
         assert!(
             one.0 != fixed.0,
@@ -159,14 +173,11 @@ fn iterated_and_implicit_forcing_are_bit_identical_on_1_2_3_ranks() {
         );
         let f = summary.ibm_forcing.expect("summary.json: ibm_forcing");
         assert_eq!(f.capped_steps, 0, "{solver}: {f:?}");
-        // m/s: the tolerance 1e-4 m/s (lattice 1e-4 · 4e-4 / 2e-4).
         assert!(f.max_final_slip < 1e-4, "{solver}: {f:?}");
         assert!(f.mean_passes > 3.0, "{solver}: {f:?}");
         let (t2, _) = run_particle_case_threads(tag, &case, &sets, 2, 2);
         assert_same(&one, &t2, &format!("{solver} on 2 ranks × 2 threads vs 1"));
-        for ranks in [3] {
-            let (r, _) = run_particle_case(tag, &case, &sets, ranks);
-            assert_same(&one, &r, &format!("{solver} on {ranks} ranks vs 1"));
-        }
+        let (r3, _) = run_particle_case(tag, &case, &sets, 3);
+        assert_same(&one, &r3, &format!("{solver} on 3 ranks vs 1"));
     }
 }
