@@ -30,6 +30,11 @@ const CASES: &[(&str, &[&str])] = &[
         ],
     ),
     (
+        "cylinder_schafer_turek_2d2.toml",
+        // 40 steps; the implicit IBM solve (ibm.solver = "implicit").
+        &["time.end=6.6666666666666671e-3"],
+    ),
+    (
         "default.toml",
         &[
             "time.end=0.0032",
