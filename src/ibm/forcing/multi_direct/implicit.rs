@@ -120,10 +120,10 @@ impl MultiDirectForcing {
             }
         }
         // The forces: F_b = 2 q_b / s_b, spread once into the (zeroed) force field.
-        for k in 0..n {
+        for (k, (f, qk)) in self.force.iter_mut().zip(&q).enumerate() {
             let ds = self.plan.arc_length(k);
-            self.force[k] = if ds > 0.0 && self.plan.support_weight(k) > 0.0 {
-                [2.0 * q[k][0] / ds, 2.0 * q[k][1] / ds]
+            *f = if ds > 0.0 && self.plan.support_weight(k) > 0.0 {
+                [2.0 * qk[0] / ds, 2.0 * qk[1] / ds]
             } else {
                 [0.0; 2]
             };
