@@ -375,6 +375,58 @@ fn side_name(s: &Side) -> String {
     }
 }
 
+/// `", waveform …"` for a side's or the body force's waveform, empty without one.
+fn wave_name(w: &Option<polylbm::lbm::driving::Waveform>) -> String {
+    w.as_ref()
+        .map(|w| format!(", waveform {}", w.describe()))
+        .unwrap_or_default()
+}
+
+/// The body force's waveform and the absorbing layers (`polylbm check`, text and JSON).
+fn report_driving(r: &mut CheckReport, case: &Case, d: &Derived) {
+    if let Some(w) = &d.driving.body_force {
+        r.line(
+            "body force wave",
+            format!(
+                "g(t) = g{} (the collision of step n + 1 at t = n Δt)",
+                wave_name(&Some(w.clone())).trim_start_matches(", waveform ")
+            ),
+        );
+    }
+    if !d.driving.is_steady() {
+        r.set(
+            "waveforms",
+            serde_json::json!({
+                "left": d.driving.sides[0],
+                "right": d.driving.sides[1],
+                "bottom": d.driving.sides[2],
+                "top": d.driving.sides[3],
+                "body_force": d.driving.body_force,
+            }),
+        );
+    }
+    if let (Some(spec), Some(sp)) = (&case.boundary.sponge, &d.sponge) {
+        {
+            let names: Vec<String> = spec.sides.iter().map(toml_name).collect();
+            r.line(
+                "sponge",
+                format!(
+                    "{} cells at {}, σ = {}·((W − d)/W)² per step (relaxing to each side's target equilibrium)",
+                    sp.width,
+                    names.join(", "),
+                    sp.strength
+                ),
+            );
+            r.set(
+                "sponge",
+                serde_json::json!({"width": sp.width, "strength": sp.strength, "sides": names}),
+            );
+        }
+    } else if case.boundary.sponge.is_some() {
+        r.line("sponge", "none (boundary.sponge.sides is empty)");
+    }
+}
+
 /// A case-file enum value as the case file spells it (its serde name: `"trt"`,
 /// `"two_point"`), not as Rust names it.
 fn toml_name<T: serde::Serialize>(v: &T) -> String {
@@ -615,10 +667,24 @@ fn cmd_check(
             mib(72)
         ),
     );
-    r.line("sides", format!("left: {}", side_name(left)));
-    r.line("", format!("right: {}", side_name(right)));
-    r.line("", format!("bottom: {}", side_name(bottom)));
-    r.line("", format!("top: {}", side_name(top)));
+    let waves = &d.driving.sides;
+    r.line(
+        "sides",
+        format!("left: {}{}", side_name(left), wave_name(&waves[0])),
+    );
+    r.line(
+        "",
+        format!("right: {}{}", side_name(right), wave_name(&waves[1])),
+    );
+    r.line(
+        "",
+        format!("bottom: {}{}", side_name(bottom), wave_name(&waves[2])),
+    );
+    r.line(
+        "",
+        format!("top: {}{}", side_name(top), wave_name(&waves[3])),
+    );
+    report_driving(&mut r, &case, &d);
     let b = &case.boundary;
     r.set(
         "sides",

@@ -29,6 +29,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::ConfigError;
+pub use crate::lbm::driving::Waveform;
 
 /// A whole case.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -286,6 +287,12 @@ pub struct Fluid {
     /// Uniform body acceleration on the fluid (m/s²).
     #[serde(default)]
     pub body_force: [f64; 2],
+    /// Waveform a(t) multiplying `body_force` in time ([`Waveform`]; absent: steady), e.g.
+    /// `{ kind = "sine", period = 0.5, amplitude = 1.0, phase = 1.5707963 }` for
+    /// g(t) = g cos(2π t/0.5 s). The collision of step n + 1 uses g · a(n Δt), the time of
+    /// the fields it collides ([`crate::lbm::driving::Driving`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub body_force_waveform: Option<Waveform>,
     /// Streaming scheme: "two_lattice" or "in_place" (same results to the bit).
     #[serde(default)]
     pub streaming: StreamingKind,
@@ -317,6 +324,7 @@ impl Default for Fluid {
             collision: CollisionKind::Bgk,
             magic: default_magic(),
             body_force: [0.0; 2],
+            body_force_waveform: None,
             streaming: StreamingKind::default(),
         }
     }
@@ -334,7 +342,7 @@ pub enum Profile {
 }
 
 /// Boundary condition of one side.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
 pub enum SideSpec {
     /// Periodic with the opposite side (both must say so).
@@ -345,6 +353,10 @@ pub enum SideSpec {
     MovingWall {
         /// Wall velocity (m/s).
         velocity: [f64; 2],
+        /// Waveform a(t) multiplying `velocity` in time (absent: steady); the halo filled
+        /// after step n uses a((n − ½) Δt), when half-way bounce-back reflects at the wall.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        waveform: Option<Waveform>,
     },
     /// Prescribed inflow.
     VelocityInlet {
@@ -357,6 +369,11 @@ pub enum SideSpec {
         /// avoids the pressure waves of an impulsive start.
         #[serde(default)]
         ramp: f64,
+        /// Waveform a(t) multiplying `velocity` in time, after the ramp (absent: steady); the
+        /// halo filled after step n uses a((n − ½) Δt), when half-way bounce-back reflects
+        /// at the inlet.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        waveform: Option<Waveform>,
     },
     /// Prescribed pressure.
     PressureOutlet {
@@ -382,6 +399,49 @@ pub struct Boundary {
     /// y = ly.
     #[serde(default = "wall")]
     pub top: SideSpec,
+    /// Absorbing layers next to open sides ([`SpongeSpec`]; absent: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sponge: Option<SpongeSpec>,
+}
+
+/// Absorbing layers (`boundary.sponge = { width = 40, strength = 0.5, sides = ["left",
+/// "right"] }`): over `width` cells next to each listed side (a velocity inlet or a
+/// pressure outlet), the post-collision populations relax towards the side's target
+/// equilibrium, f ← f − σ(d)(f − f^eq), with σ(d) = strength · ((width − d)/width)², d the
+/// distance from the side in cells, so that sound and vortices leave instead of being
+/// reflected (Xu & Sagaut 2013, J. Comput. Phys. 245, 14–42). Targets and the equation:
+/// [`crate::lbm::sponge`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SpongeSpec {
+    /// Layer width (cells), ≥ 1; the layers of opposite sides may not meet.
+    pub width: usize,
+    /// σ_max at the side, per step (lattice units), in (0, 1].
+    pub strength: f64,
+    /// The sides with a layer: "left", "right", "bottom", "top"; empty: no layers (to
+    /// switch a case's sponge off from the command line, `--set 'boundary.sponge.sides=[]'`).
+    pub sides: Vec<SideName>,
+}
+
+/// A side of the domain, by name.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SideName {
+    /// x = 0.
+    Left,
+    /// x = lx.
+    Right,
+    /// y = 0.
+    Bottom,
+    /// y = ly.
+    Top,
+}
+
+impl SideName {
+    /// Index in (left, right, bottom, top).
+    pub fn index(self) -> usize {
+        self as usize
+    }
 }
 
 fn wall() -> SideSpec {
@@ -395,6 +455,7 @@ impl Default for Boundary {
             right: SideSpec::Wall,
             bottom: SideSpec::Wall,
             top: SideSpec::Wall,
+            sponge: None,
         }
     }
 }
@@ -595,7 +656,74 @@ fn finite(key: &str, v: &[f64]) -> Result<(), ConfigError> {
     }
 }
 
+fn check_waveform(key: &str, w: Option<&Waveform>) -> Result<(), ConfigError> {
+    match w.map(Waveform::check) {
+        Some(Err(reason)) => Err(ConfigError::Schema {
+            key: key.to_string(),
+            reason,
+        }),
+        _ => Ok(()),
+    }
+}
+
 impl Case {
+    /// `boundary.sponge`: a width that fits, a strength in (0, 1], open sides only.
+    fn validate_sponge(&self) -> Result<(), ConfigError> {
+        let b = &self.boundary;
+        let Some(sp) = &b.sponge else {
+            return Ok(());
+        };
+        if !(sp.strength.is_finite() && sp.strength > 0.0 && sp.strength <= 1.0) {
+            return Err(bad(
+                "boundary.sponge.strength",
+                sp.strength,
+                "must be in (0, 1] (relaxation per step at the side)",
+            ));
+        }
+        if sp.width == 0 {
+            return Err(bad("boundary.sponge.width", 0, "must be ≥ 1 (cells)"));
+        }
+        let specs = [&b.left, &b.right, &b.bottom, &b.top];
+        let names = ["left", "right", "bottom", "top"];
+        for s in &sp.sides {
+            let i = s.index();
+            if !matches!(
+                specs[i],
+                SideSpec::VelocityInlet { .. } | SideSpec::PressureOutlet { .. }
+            ) {
+                return Err(bad(
+                    "boundary.sponge.sides",
+                    names[i],
+                    &format!(
+                        "a sponge needs an open side: boundary.{} is not a velocity_inlet or \
+                         pressure_outlet",
+                        names[i]
+                    ),
+                ));
+            }
+        }
+        if let Some(h) = self.domain.h {
+            let has = |n: SideName| sp.sides.contains(&n);
+            for (a, bb, l, key) in [
+                (SideName::Left, SideName::Right, self.domain.lx, "domain.lx"),
+                (SideName::Bottom, SideName::Top, self.domain.ly, "domain.ly"),
+            ] {
+                let n = (l / h).round() as usize;
+                let layers = has(a) as usize + has(bb) as usize;
+                if layers * sp.width > n {
+                    return Err(bad(
+                        "boundary.sponge.width",
+                        sp.width,
+                        &format!(
+                            "{layers} layer(s) of this width do not fit in the {n} cells of {key}"
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// Check ranges and consistency; every error names the key.
     pub fn validate(&self) -> Result<(), ConfigError> {
         // The name becomes a directory (`out/<name>`): `name="abc` made `out/"abc`.
@@ -684,6 +812,7 @@ impl Case {
         }
         positive("fluid.magic", f.magic)?;
         finite("fluid.body_force", &f.body_force)?;
+        check_waveform("fluid.body_force_waveform", f.body_force_waveform.as_ref())?;
         let b = &self.boundary;
         for (ka, a, kb, bb) in [
             ("boundary.left", &b.left, "boundary.right", &b.right),
@@ -709,12 +838,21 @@ impl Case {
             ("boundary.top", &b.top),
         ] {
             match s {
-                SideSpec::MovingWall { velocity } => finite(&format!("{k}.velocity"), velocity)?,
-                SideSpec::VelocityInlet { velocity, ramp, .. } => {
+                SideSpec::MovingWall { velocity, waveform } => {
+                    finite(&format!("{k}.velocity"), velocity)?;
+                    check_waveform(&format!("{k}.waveform"), waveform.as_ref())?;
+                }
+                SideSpec::VelocityInlet {
+                    velocity,
+                    ramp,
+                    waveform,
+                    ..
+                } => {
                     finite(&format!("{k}.velocity"), velocity)?;
                     if !(ramp.is_finite() && *ramp >= 0.0) {
                         return Err(bad(&format!("{k}.ramp"), ramp, "must be ≥ 0 (s)"));
                     }
+                    check_waveform(&format!("{k}.waveform"), waveform.as_ref())?;
                 }
                 SideSpec::PressureOutlet { pressure } => {
                     finite(&format!("{k}.pressure"), &[*pressure])?
@@ -722,6 +860,7 @@ impl Case {
                 _ => {}
             }
         }
+        self.validate_sponge()?;
         match &self.initial {
             Initial::Uniform { velocity } => finite("initial.velocity", velocity)?,
             Initial::TaylorGreen { u0 } => finite("initial.u0", &[*u0])?,

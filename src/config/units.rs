@@ -6,6 +6,8 @@
 //! Δt²/(ρ_f h²).
 
 use super::{Case, CollisionKind, ConfigError, Initial, SideSpec, StreamingKind};
+use crate::lbm::driving::{Driving, Waveform};
+use crate::lbm::sponge::Sponge;
 use crate::lbm::{Side, Sides};
 
 /// Lattice parameters derived from a case.
@@ -33,6 +35,10 @@ pub struct Derived {
     pub body_force: [f64; 2],
     /// Boundary sides in lattice units.
     pub sides: Sides,
+    /// The waveforms of the sides and the body force ([`Driving`]: steady when none).
+    pub driving: Driving,
+    /// Absorbing layers, lattice units (`boundary.sponge`).
+    pub sponge: Option<Sponge>,
     /// Largest velocity the case sets or implies (m/s) and where it comes from.
     pub u_max: (f64, &'static str),
     /// Mach number u_max/c_s in lattice units.
@@ -78,13 +84,14 @@ impl Derived {
             match *s {
                 SideSpec::Periodic => Side::Periodic,
                 SideSpec::Wall => Side::Wall,
-                SideSpec::MovingWall { velocity } => Side::MovingWall {
+                SideSpec::MovingWall { velocity, .. } => Side::MovingWall {
                     u: [velocity[0] / c, velocity[1] / c],
                 },
                 SideSpec::VelocityInlet {
                     velocity,
                     profile,
                     ramp,
+                    ..
                 } => Side::VelocityInlet {
                     u: [velocity[0] / c, velocity[1] / c],
                     parabolic: profile == super::Profile::Parabolic,
@@ -102,6 +109,32 @@ impl Derived {
             bottom: conv(&b.bottom),
             top: conv(&b.top),
         };
+        let wave = |s: &SideSpec| match s {
+            SideSpec::MovingWall { waveform, .. } | SideSpec::VelocityInlet { waveform, .. } => {
+                waveform.clone()
+            }
+            _ => None,
+        };
+        let driving = Driving {
+            dt,
+            sides: [wave(&b.left), wave(&b.right), wave(&b.bottom), wave(&b.top)],
+            body_force: f.body_force_waveform.clone(),
+        };
+        let sponge = b
+            .sponge
+            .as_ref()
+            .filter(|sp| !sp.sides.is_empty())
+            .map(|sp| {
+                let mut on = [false; 4];
+                for s in &sp.sides {
+                    on[s.index()] = true;
+                }
+                Sponge {
+                    width: sp.width,
+                    strength: sp.strength,
+                    sides: on,
+                }
+            });
         // Largest velocity set by the case, then the one implied by the body force.
         let mut u_set: (f64, &'static str) = (0.0, "fluid at rest");
         let norm = |v: [f64; 2]| v[0].hypot(v[1]);
@@ -111,10 +144,17 @@ impl Derived {
             (&b.bottom, "boundary.bottom.velocity"),
             (&b.top, "boundary.top.velocity"),
         ] {
-            if let SideSpec::MovingWall { velocity } | SideSpec::VelocityInlet { velocity, .. } = s
+            if let SideSpec::MovingWall {
+                velocity, waveform, ..
+            }
+            | SideSpec::VelocityInlet {
+                velocity, waveform, ..
+            } = s
             {
-                if norm(*velocity) > u_set.0 {
-                    u_set = (norm(*velocity), key);
+                // With a waveform, the largest |a(t)| times the velocity.
+                let u = norm(*velocity) * waveform.as_ref().map_or(1.0, |w| w.max_abs());
+                if u > u_set.0 {
+                    u_set = (u, key);
                 }
             }
         }
@@ -143,21 +183,41 @@ impl Derived {
         let g = f.body_force;
         let walls_x = !b.left_is_periodic();
         let walls_y = !b.bottom_is_periodic();
-        let ux_bf = if g[0] == 0.0 {
-            0.0
-        } else if walls_y {
-            g[0].abs() * d.ly * d.ly / (8.0 * f.nu)
-        } else {
-            g[0].abs() * case.time.end
+        let steady = |g: [f64; 2]| {
+            let ux = if g[0] == 0.0 {
+                0.0
+            } else if walls_y {
+                g[0].abs() * d.ly * d.ly / (8.0 * f.nu)
+            } else {
+                g[0].abs() * case.time.end
+            };
+            let uy = if g[1] == 0.0 {
+                0.0
+            } else if walls_x {
+                g[1].abs() * d.lx * d.lx / (8.0 * f.nu)
+            } else {
+                g[1].abs() * case.time.end
+            };
+            ux.hypot(uy)
         };
-        let uy_bf = if g[1] == 0.0 {
-            0.0
-        } else if walls_x {
-            g[1].abs() * d.lx * d.lx / (8.0 * f.nu)
-        } else {
-            g[1].abs() * case.time.end
+        let scaled = |g: [f64; 2], a: f64| [g[0] * a, g[1] * a];
+        let u_bf = match &f.body_force_waveform {
+            None => steady(g),
+            // The mean part as steady; the oscillating part at most the steady peak and at
+            // most 1.1 |g|/ω (the inviscid amplitude g/ω, with the ≤ 10 % overshoot of the
+            // Womersley profile's Stokes layers; Womersley 1955, J. Physiol. 127, 553).
+            Some(Waveform::Sine {
+                mean,
+                amplitude,
+                period,
+                ..
+            }) => {
+                let osc = steady(scaled(g, amplitude.abs()))
+                    .min(1.1 * amplitude.abs() * g[0].hypot(g[1]) * period / std::f64::consts::TAU);
+                steady(scaled(g, mean.abs())) + osc
+            }
+            Some(w) => steady(scaled(g, w.max_abs())),
         };
-        let u_bf = ux_bf.hypot(uy_bf);
         let u_max = if u_bf > u_set.0 {
             (u_bf, "fluid.body_force (estimate)")
         } else {
@@ -176,6 +236,8 @@ impl Derived {
             output_every,
             body_force,
             sides,
+            driving,
+            sponge,
             u_max,
             mach: mach_of(u_max.0),
             reynolds: u_max.0 * d.lx.min(d.ly) / f.nu,

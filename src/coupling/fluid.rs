@@ -5,6 +5,8 @@
 use mpi::topology::SimpleCommunicator;
 
 use crate::config::{CollisionKind, Derived, StreamingKind};
+use crate::lbm::driving::Driving;
+use crate::lbm::sponge::Sponge;
 use crate::lbm::{
     self, boundary, macroscopic, Bgk, Fields, Forcing, Populations, RowSpans, Sides, SlabPlace,
     Streaming, Trt,
@@ -62,8 +64,14 @@ pub struct FluidSlab {
     pub sides: Sides,
     /// Collision operator.
     pub op: Operator,
-    /// Uniform body force density (lattice units).
+    /// Uniform body force density (lattice units), before its waveform
+    /// ([`body_force_now`](Self::body_force_now) is what the sweep applies).
     pub body_force: [f64; 2],
+    /// The waveforms of the sides and of the body force.
+    pub driving: Driving,
+    /// Absorbing layers, applied after every sweep ([`lbm::sponge`]); `None`: none, and
+    /// nothing is spent on them.
+    pub sponge: Option<Sponge>,
     /// Per-cell force density (x, y) on the local interior, when the IBM is active.
     pub force_field: Option<(Vec<f64>, Vec<f64>)>,
     /// Where `force_field` may be non-zero (`None`: anywhere); the sweep applies it there only.
@@ -105,6 +113,8 @@ impl FluidSlab {
             sides: derived.sides,
             op,
             body_force: derived.body_force,
+            driving: derived.driving.clone(),
+            sponge: derived.sponge,
             force_field: None,
             force_near: None,
             clear_force: false,
@@ -114,9 +124,24 @@ impl FluidSlab {
         }
     }
 
+    /// The uniform body force of the next sweep (and of the half-force shift of the fields
+    /// now): `body_force` times its waveform at t = `step_count` Δt.
+    pub fn body_force_now(&self) -> [f64; 2] {
+        self.driving.body_force(self.body_force, self.step_count)
+    }
+
+    /// The sides as the next halo fill sets them (ramps and waveforms applied).
+    pub fn sides_now(&self) -> Sides {
+        self.driving.sides(&self.sides, self.step_count)
+    }
+
     /// The forcing of the next sweep.
     pub fn forcing(&self) -> Forcing<'_> {
-        forcing_of(&self.force_field, self.force_near.as_ref(), self.body_force)
+        forcing_of(
+            &self.force_field,
+            self.force_near.as_ref(),
+            self.body_force_now(),
+        )
     }
 
     /// Fill the halo of the current lattice: inter-slab and periodic faces from the
@@ -126,8 +151,8 @@ impl FluidSlab {
             return;
         }
         self.halo.exchange(comm, decomp, &mut self.pops);
-        // The halo filled now feeds step `step_count + 1`.
-        let sides = self.sides.at_step(self.step_count + 1);
+        // The halo filled now feeds step `step_count + 1` (see `Driving` for the times).
+        let sides = self.sides_now();
         boundary::fill_x_sides(&mut self.pops, &sides, &self.place);
         boundary::fill_y_sides(&mut self.pops, &sides, &self.place);
         self.halo_fresh = true;
@@ -153,16 +178,21 @@ impl FluidSlab {
     /// [`sweep`](Self::sweep), forming the next step's ρ/u* near the particles on the way
     /// where the force field is cleared ([`lbm::NextMoments`]).
     fn sweep_next(&mut self, rows: Option<&[usize]>, next: Option<&mut lbm::NextMoments<'_>>) {
+        let g = self.body_force_now();
         if let (true, Some((fx, fy)), Some(near)) = (
             self.clear_force,
             self.force_field.as_mut(),
             self.force_near.as_ref(),
         ) {
-            let (op, g) = (self.op, self.body_force);
+            let op = self.op;
             op.sweep_clearing(&mut self.pops, g, (fx, fy), near, rows, next);
             return;
         }
-        let forcing = forcing_of(&self.force_field, self.force_near.as_ref(), self.body_force);
+        let forcing = forcing_of(
+            &self.force_field,
+            self.force_near.as_ref(),
+            self.body_force_now(),
+        );
         self.op.sweep(&mut self.pops, forcing, rows);
     }
 
@@ -210,7 +240,11 @@ impl FluidSlab {
                     .is_some_and(|n| n.row(y).is_empty())),
             "sweep_rows_beside: rows with force under clear_force"
         );
-        let forcing = forcing_of(&self.force_field, self.force_near.as_ref(), self.body_force);
+        let forcing = forcing_of(
+            &self.force_field,
+            self.force_near.as_ref(),
+            self.body_force_now(),
+        );
         let (pops, op) = (&mut self.pops, self.op);
         let mut spent = 0.0;
         let out = rayon::in_place_scope(|s| {
@@ -242,6 +276,12 @@ impl FluidSlab {
         self.pops.swap();
         self.halo_fresh = false;
         self.step_count += 1;
+        if let Some(sp) = self.sponge {
+            // The layers relax the new post-collision state towards the sides' targets as
+            // the next halo fill sees them.
+            let sides = self.sides_now();
+            sp.apply(&mut self.pops, &sides, &self.place);
+        }
     }
 
     /// Move the populations to the row split `new` (same ranks, from `old`, which this

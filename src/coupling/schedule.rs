@@ -240,7 +240,9 @@ impl OverlapSchedule {
         windows: impl FnOnce() -> (usize, FieldsMut<'w>),
     ) {
         let t = Instant::now();
-        if rayon::current_num_threads() == 1 {
+        // A sponge changes the populations after the sweep, which would leave the formed
+        // ρ/u* of its cells stale: with one, the next step computes them all.
+        if rayon::current_num_threads() == 1 && slab.sponge.is_none() {
             if let Some(n) = slab.force_near.as_ref() {
                 self.formed_spans.clone_from(n);
             }

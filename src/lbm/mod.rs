@@ -5,9 +5,11 @@
 
 pub mod boundary;
 pub mod collision;
+pub mod driving;
 pub mod lattice;
 pub mod macroscopic;
 pub mod spans;
+pub mod sponge;
 pub mod storage;
 pub mod stream;
 

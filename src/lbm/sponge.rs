@@ -1,0 +1,207 @@
+//! Absorbing layers (sponges) next to open boundaries: over `width` cells from a velocity
+//! inlet or a pressure outlet, the post-collision populations relax towards the
+//! equilibrium of the side's target state,
+//!
+//!   f_i^* ← f_i^* − σ(d) [f_i^* − f_i^eq(ρ_t, u_t)],   σ(d) = σ_max ((W − d)/W)²,
+//!
+//! with d the distance (cells) of the cell centre from the side and W the width: σ rises
+//! from 0 with zero slope at the layer's inner edge to ≈ σ_max at the side, so the layer
+//! itself reflects little (the absorbing-layer term of Xu & Sagaut 2013, J. Comput. Phys.
+//! 245, 14–42, applied as a relaxation after the collision; a quadratic profile as in
+//! Israeli & Orszag 1981, J. Comput. Phys. 41, 115–135). σ is per step (lattice units),
+//! 0 < σ_max ≤ 1.
+//!
+//! Targets: an inlet's (ρ_t = 1, u_t = the inlet's velocity as it acts now, with its
+//! profile); an outlet's ρ_t = its density and u_t = the velocity of the inlet on the
+//! opposite side at the same place along the side when that side is an inlet (the far
+//! field of a channel or a box), else the cell's own velocity (then only the density and
+//! the non-equilibrium part relax).
+//!
+//! Where two layers meet (a corner) the larger σ and its side's target win. Only the
+//! layers' cells are visited; a case without a sponge never calls this.
+
+use super::boundary::{Side, Sides, SlabPlace};
+use super::lattice::{equilibrium, CX, CY, Q};
+use super::storage::Populations;
+
+/// The sponge of a case, lattice units.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sponge {
+    /// Width W of every layer (cells).
+    pub width: usize,
+    /// σ_max, per step.
+    pub strength: f64,
+    /// Which sides have a layer: left, right, bottom, top.
+    pub sides: [bool; 4],
+}
+
+/// Target (ρ, u) of a layer at profile coordinate `s` ∈ [0, 1] along its side, given the
+/// opposite side; `None` for the velocity: the cell's own.
+fn target(side: &Side, opposite: &Side, s: f64) -> (f64, Option<[f64; 2]>) {
+    let inlet = |side: &Side| match *side {
+        Side::VelocityInlet { u, parabolic, .. } => {
+            let a = if parabolic { 4.0 * s * (1.0 - s) } else { 1.0 };
+            Some([u[0] * a, u[1] * a])
+        }
+        _ => None,
+    };
+    match side {
+        Side::VelocityInlet { .. } => (1.0, inlet(side)),
+        Side::PressureOutlet { rho } => (*rho, inlet(opposite)),
+        // Validated: layers sit on open sides only.
+        _ => (1.0, None),
+    }
+}
+
+impl Sponge {
+    /// σ at distance `d` (cells, cell centre) from the side; 0 from the inner edge on.
+    fn sigma(&self, d: f64) -> f64 {
+        let w = self.width as f64;
+        if d >= w {
+            0.0
+        } else {
+            let xi = (w - d) / w;
+            self.strength * xi * xi
+        }
+    }
+
+    /// Relax the current post-collision state of the slab's layer cells (see the module
+    /// doc), `sides` as they act now (the waveforms and ramps applied). Row by row: the
+    /// layer cells' σ and target first, then one pass per direction over the row's slice.
+    pub fn apply(&self, pops: &mut Populations, sides: &Sides, place: &SlabPlace) {
+        let (nx, ny) = (place.nx, place.ny);
+        let w = self.width;
+        let [left, right, bottom, top] = self.sides;
+        // Per cell of the current row: σ, ρ_t, u_t (NaN in u_t[0]: the cell's own velocity).
+        let (mut sig, mut rho_t, mut ux, mut uy) =
+            (vec![0.0; nx], vec![0.0; nx], vec![0.0; nx], vec![0.0; nx]);
+        let mut cells: Vec<usize> = Vec::with_capacity(nx);
+        for y in 0..ny {
+            let gy = place.y0 + y;
+            let in_y = (bottom && gy < w) || (top && gy + w >= place.ny_global);
+            let s_y = (gy as f64 + 0.5) / place.ny_global as f64;
+            cells.clear();
+            if in_y {
+                cells.extend(0..nx);
+            } else {
+                let lw = if left { w.min(nx) } else { 0 };
+                let rw = if right {
+                    nx.saturating_sub(w).max(lw)
+                } else {
+                    nx
+                };
+                cells.extend((0..lw).chain(rw..nx));
+            }
+            let mut own = false;
+            cells.retain(|&x| {
+                let s_x = (x as f64 + 0.5) / nx as f64;
+                // (on, distance, side, opposite, profile coordinate) of each layer.
+                let layers = [
+                    (left, x as f64 + 0.5, &sides.left, &sides.right, s_y),
+                    (right, (nx - x) as f64 - 0.5, &sides.right, &sides.left, s_y),
+                    (bottom, gy as f64 + 0.5, &sides.bottom, &sides.top, s_x),
+                    (
+                        top,
+                        (place.ny_global - gy) as f64 - 0.5,
+                        &sides.top,
+                        &sides.bottom,
+                        s_x,
+                    ),
+                ];
+                let mut best: Option<(f64, &Side, &Side, f64)> = None;
+                for (on, d, side, opp, s) in layers {
+                    let sg = if on { self.sigma(d) } else { 0.0 };
+                    if sg > 0.0 && best.is_none_or(|b| sg > b.0) {
+                        best = Some((sg, side, opp, s));
+                    }
+                }
+                let Some((sg, side, opp, s)) = best else {
+                    return false;
+                };
+                let (r, u) = target(side, opp, s);
+                sig[x] = sg;
+                rho_t[x] = r;
+                match u {
+                    Some(u) => (ux[x], uy[x]) = (u[0], u[1]),
+                    None => {
+                        own = true;
+                        ux[x] = f64::NAN;
+                    }
+                }
+                true
+            });
+            if cells.is_empty() {
+                continue;
+            }
+            let yi = y as isize;
+            if own {
+                // The cells' own velocity from their post-collision moments.
+                let (mut r, mut jx, mut jy) = (vec![0.0; nx], vec![0.0; nx], vec![0.0; nx]);
+                for q in 0..Q {
+                    let row = pops.post_row(q, yi);
+                    for &x in &cells {
+                        r[x] += row[x];
+                        jx[x] += row[x] * CX[q] as f64;
+                        jy[x] += row[x] * CY[q] as f64;
+                    }
+                }
+                for &x in &cells {
+                    if ux[x].is_nan() {
+                        (ux[x], uy[x]) = (jx[x] / r[x], jy[x] / r[x]);
+                    }
+                }
+            }
+            for q in 0..Q {
+                let row = pops.post_row_mut(q, yi);
+                for &x in &cells {
+                    let feq = equilibrium(q, rho_t[x], ux[x], uy[x]);
+                    row[x] -= sig[x] * (row[x] - feq);
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lbm::macroscopic;
+
+    #[test]
+    fn layer_relaxes_to_the_outlet_density_and_leaves_the_interior_alone() {
+        let place = SlabPlace {
+            nx: 20,
+            ny_global: 4,
+            y0: 0,
+            ny: 4,
+        };
+        let mut pops = Populations::new(20, 4);
+        macroscopic::initialise(&mut pops, 0, |_, _| (1.01, 0.02, 0.0));
+        let sides = Sides {
+            left: Side::VelocityInlet {
+                u: [0.05, 0.0],
+                parabolic: false,
+                ramp_steps: 0.0,
+            },
+            right: Side::PressureOutlet { rho: 1.0 },
+            bottom: Side::Periodic,
+            top: Side::Periodic,
+        };
+        let sp = Sponge {
+            width: 5,
+            strength: 1.0,
+            sides: [false, true, false, false],
+        };
+        sp.apply(&mut pops, &sides, &place);
+        let rho = |x: isize| (0..Q).map(|q| pops.get(q, x, 1)).sum::<f64>();
+        // Outermost cell: σ = ((5 − 0.5)/5)² = 0.81 of the way to ρ = 1.
+        assert!((rho(19) - (1.01 - 0.81 * 0.01)).abs() < 1e-12);
+        // The cells left of the layer are untouched, to the bit.
+        let before = equilibrium(1, 1.01, 0.02, 0.0);
+        assert_eq!(pops.get(1, 14, 1), before);
+        // Target velocity: the opposite inlet's.
+        let jx: f64 = (0..Q).map(|q| pops.get(q, 19, 1) * CX[q] as f64).sum();
+        let want = 0.19 * 1.01 * 0.02 + 0.81 * 0.05;
+        assert!((jx - want).abs() < 1e-12, "{jx} vs {want}");
+    }
+}
