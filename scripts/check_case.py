@@ -480,6 +480,157 @@ def plot_cylinder(args, p, cd, cl):
 
 
 # ------------------------------------------------------------------------------------------
+# time-dependent driving and absorbing layers (issue #22, items 3-4)
+# ------------------------------------------------------------------------------------------
+
+WAVE_DEFAULTS = {
+    "sound": dict(diameter=0.1, nu=1.0e-3, rho_f=1.0),
+    "inlet_phase": {},
+}
+DEFAULTS.update(WAVE_DEFAULTS)
+
+
+def add_wave_args(ap):
+    ap.add_argument("--u", type=float, default=0.4,
+                    help="sound: the inflow velocity U, m/s (0.4)")
+    ap.add_argument("--after", type=float, default=20.0,
+                    help="sound: the window starts at this many D/U (20)")
+    ap.add_argument("--osc-tol", type=float, default=0.005,
+                    help="sound: largest |c_D - trend| / mean c_D over the window (0.005)")
+    ap.add_argument("--probe-x", type=float,
+                    help="inlet_phase: x of the probe, m (default: the domain's middle)")
+    ap.add_argument("--periods", type=int, default=2,
+                    help="inlet_phase: whole periods fitted at the end of the run (2)")
+    ap.add_argument("--phase-tol", type=float, default=0.01,
+                    help="inlet_phase: phase tolerance, rad (0.01)")
+    ap.add_argument("--amp-tol", type=float, default=0.01,
+                    help="inlet_phase: relative tolerance of the amplitude and the mean (0.01)")
+
+
+def sound_oscillation(t, cd, t0):
+    """(mean, detrended half-amplitude, raw half-range, rows) of c_D over t >= t0. The
+    trend is the least-squares quadratic in t over the window: at Re = 40 the steady wake
+    still lengthens slowly after 20 D/U (c_D drifts by ~1 %), which is flow, not sound; what
+    is left around the trend is the ringing."""
+    w = t >= t0
+    if w.sum() < 10:
+        raise DataError(f"only {w.sum()} rows after t = {t0:.4g} s: run longer")
+    tw, cw = t[w], cd[w]
+    mean = float(np.mean(cw))
+    trend = np.polyval(np.polyfit(tw, cw, 2), tw)
+    return (mean, float(np.max(np.abs(cw - trend))) / abs(mean),
+            float(np.max(cw) - np.min(cw)) / 2.0 / abs(mean), int(w.sum()))
+
+
+def check_sound(args, rep):
+    parts = read_particles(args.outdir)
+    p = single_particle(parts, args.outdir)
+    cd = 2.0 * p["fx"] / (args.rho_f * args.u ** 2 * args.diameter)
+    t = p["time"]
+    t0 = args.after * args.diameter / args.u
+    mean, osc, raw, n = sound_oscillation(t, cd, t0)
+    rep.info("sound", f"c_D = 2 F_x/(rho U^2 D), U = {args.u:g} m/s, D = {args.diameter:g} m; "
+             f"{n} rows from t = {t0:.4g} s ({args.after:g} D/U) to {t[-1]:.4g} s "
+             f"({t[-1] * args.u / args.diameter:.4g} D/U); mean c_D = {mean:.4f}")
+    rep.info("raw range", f"(max - min)/2 = +-{100 * raw:.3f} % of the mean (trend included)")
+    rep.check(osc <= args.osc_tol, "oscillation",
+              f"max |c_D - quadratic trend| = +-{100 * osc:.3f} % of the mean "
+              f"(limit +-{100 * args.osc_tol:g} %)")
+
+
+def case_of_fields(path):
+    """The case text (TOML) stored in a fields file, parsed."""
+    import h5py
+    import tomllib
+    with h5py.File(path, "r") as f:
+        n = int(f.attrs.get("case_parts", 1))
+        text = "".join(_str(f.attrs["case" if k == 0 else f"case_{k}"]) for k in range(n))
+    return tomllib.loads(text)
+
+
+def _str(v):
+    return v.decode() if isinstance(v, bytes) else str(v)
+
+
+def fit_sine(t, u, omega):
+    """Least squares u = c + a sin(wt) + b cos(wt): (c, amplitude, phase) with
+    u = c + A sin(wt + phase)."""
+    m = np.column_stack([np.ones_like(t), np.sin(omega * t), np.cos(omega * t)])
+    c, a, b = np.linalg.lstsq(m, u, rcond=None)[0]
+    return float(c), float(math.hypot(a, b)), float(math.atan2(b, a))
+
+
+def check_inlet_phase(args, rep):
+    files = field_files(args.outdir)
+    if len(files) < 8:
+        raise DataError(f"{args.outdir}: {len(files)} fields files; the check needs a series")
+    case = case_of_fields(files[-1])
+    left = case.get("boundary", {}).get("left", {})
+    wave = left.get("waveform")
+    if left.get("type") != "velocity_inlet" or not wave or wave.get("kind") != "sine":
+        raise DataError("the case's boundary.left is not a velocity_inlet with a sine waveform")
+    u_in = float(left["velocity"][0])
+    period, phase = float(wave["period"]), float(wave.get("phase", 0.0))
+    mean, amp = float(wave.get("mean", 0.0)), float(wave["amplitude"])
+    omega = 2.0 * math.pi / period
+    import h5py
+    ts, us = [], []
+    attrs = None
+    for path in files:
+        with h5py.File(path, "r") as f:
+            attrs = {k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items()}
+            u = np.asarray(f["u"][...], dtype=float)
+        nx = u.shape[1]
+        h = attrs["h"]
+        x = args.probe_x if args.probe_x is not None else 0.5 * nx * h
+        i = min(nx - 1, max(0, int(x / h)))
+        ts.append(attrs["time"])
+        us.append(float(np.mean(u[:, i, 0])))
+    t, u = np.array(ts), np.array(us)
+    w = t >= t[-1] - args.periods * period - 1e-9 * period
+    if w.sum() < 8 or t[-1] - t[w][0] < args.periods * period * (1 - 1e-9):
+        raise DataError(f"the run covers less than {args.periods} period(s) of {period:g} s")
+    c, a, ph = fit_sine(t[w], u[w], omega)
+    xc = (i + 0.5) * h
+    length = nx * h
+    cs = attrs["h"] / attrs["dt"] / math.sqrt(3.0)
+    k = omega / cs
+    gain = math.cos(k * (length - xc)) / math.cos(k * length)
+    want_a = abs(u_in * amp) * gain
+    dphi = math.remainder(ph - phase, 2.0 * math.pi)
+    rep.info("inlet_phase", f"u_x at x = {xc:g} m (cell {i}, mean over the rows), "
+             f"{w.sum()} snapshots over the last {args.periods} period(s) of {period:g} s; "
+             f"inlet U (mean {mean:g} + {amp:g} sin(wt + {phase:g})), U = {u_in:g} m/s")
+    rep.check(abs(dphi) <= args.phase_tol, "phase",
+              f"{ph:.5f} rad vs the inlet's {phase:g} rad: {dphi:+.5f} rad "
+              f"(tolerance {args.phase_tol:g} rad; incompressible plug: in phase)")
+    rep.check(rel(a, want_a) <= args.amp_tol, "amplitude",
+              f"{a:.6g} m/s vs {want_a:.6g} m/s = |U amplitude| cos(k(L - x))/cos(kL), "
+              f"kL = {k * length:.4f}: {100 * (a - want_a) / want_a:+.3f} % "
+              f"(tolerance {100 * args.amp_tol:g} %)")
+    rep.check(rel(c, u_in * mean) <= args.amp_tol, "mean",
+              f"{c:.6g} m/s vs U mean = {u_in * mean:.6g} m/s: "
+              f"{100 * (c - u_in * mean) / (u_in * mean):+.3f} %")
+
+
+WAVE_CHECKS = {"sound": check_sound, "inlet_phase": check_inlet_phase}
+
+
+def self_test_wave(j, _run):
+    """Synthetic runs for sound (called by self_test): (kind, dir, extra args, expected
+    exit code). A slow drift with a 0.2 % ring passes, a 5 % ring fails. inlet_phase needs
+    a series of fields files with the case text: tests/womersley.rs runs it on the case."""
+    t = np.arange(0.0, 10.0, 0.0125)
+    drift = 1.6 + 0.1 * np.exp(-t / 3.0)
+    for name, ring in (("quiet", 0.002), ("ringing", 0.05)):
+        cd = drift * (1.0 + ring * np.sin(2 * np.pi * t / 0.3) * np.exp(-t / 50.0))
+        fx = cd * 0.5 * 1.0 * 0.4 ** 2 * 0.1
+        rows = [dict(step=k, time=tk, id=1, fx=f) for k, (tk, f) in enumerate(zip(t, fx))]
+        _write_run(j(name), rows)
+    return [("sound", j("quiet"), [], 0), ("sound", j("ringing"), [], 1)]
+
+
+# ------------------------------------------------------------------------------------------
 # self-test on synthetic runs
 # ------------------------------------------------------------------------------------------
 
@@ -630,6 +781,7 @@ def self_test():
         (["cylinder", j("cyl_bad")], 1),
         (["cylinder", j("missing")], 2),
     ]
+    cases += [([kind, d] + extra, want) for kind, d, extra, want in self_test_wave(j, main)]
     bad = 0
     for argv, want in cases:
         out = io.StringIO()
@@ -716,6 +868,7 @@ def parse(argv):
                     help="cylinder: front point, m")
     ap.add_argument("--back", type=float, nargs=2, default=[0.25, 0.2],
                     help="cylinder: back point, m")
+    add_wave_args(ap)
     args = ap.parse_args(argv)
     for key, value in DEFAULTS[args.kind].items():
         if getattr(args, key) is None:
@@ -742,6 +895,7 @@ def main(argv=None):
     rep = Report()
     checks = {"sedimentation": check_sedimentation, "dkt": check_dkt,
               "polygons18": check_polygons18, "cylinder": check_cylinder}
+    checks.update(WAVE_CHECKS)
     try:
         checks[args.kind](args, rep)
     except DataError as e:

@@ -20,6 +20,12 @@
 //! right = { type = "moving_wall", velocity = [0.0, 0.01] }   # m/s
 //! bottom = { type = "periodic" }
 //! top = { type = "periodic" }
+//! # Time-dependent driving (issue #22): `waveform` on a moving_wall or velocity_inlet and
+//! # fluid.body_force_waveform multiply the given value by a(t):
+//! #   { kind = "sine", period = 0.5, phase = 0.0, mean = 1.0, amplitude = 0.2 }  (s, rad)
+//! #   { kind = "table", points = [[0.0, 0.0], [1.0, 1.0]] }  (t in s; ends held outside)
+//! # Absorbing layers next to open sides (src/lbm/sponge.rs):
+//! # sponge = { width = 40, strength = 0.5, sides = ["left", "right"] }   # in [boundary]
 //! [time]
 //! end = 2.0                      # s of simulated time
 //! [output]

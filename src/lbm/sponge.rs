@@ -111,7 +111,7 @@ impl Sponge {
                 let mut best: Option<(f64, &Side, &Side, f64)> = None;
                 for (on, d, side, opp, s) in layers {
                     let sg = if on { self.sigma(d) } else { 0.0 };
-                    if sg > 0.0 && best.is_none_or(|b| sg > b.0) {
+                    if sg > 0.0 && best.map_or(true, |b| sg > b.0) {
                         best = Some((sg, side, opp, s));
                     }
                 }
