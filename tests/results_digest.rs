@@ -30,6 +30,14 @@ const CASES: &[(&str, &[&str])] = &[
         ],
     ),
     (
+        "cylinder_sponge.toml",
+        &[
+            "time.end=0.05",
+            "output.interval=0.05",
+            "output.particle_interval=0.0125",
+        ],
+    ),
+    (
         "default.toml",
         &[
             "time.end=0.0032",
@@ -65,6 +73,10 @@ const CASES: &[(&str, &[&str])] = &[
             "output.interval=0.02",
             "output.particle_interval=0.005",
         ],
+    ),
+    (
+        "inlet_sine.toml",
+        &["time.end=3000", "output.interval=3000"],
     ),
     (
         "particle_scaling.toml",
