@@ -76,10 +76,33 @@ impl Sponge {
         let (mut sig, mut rho_t, mut ux, mut uy) =
             (vec![0.0; nx], vec![0.0; nx], vec![0.0; nx], vec![0.0; nx]);
         let mut cells: Vec<usize> = Vec::with_capacity(nx);
+        // Rows outside the bottom/top layers share one pattern (cells, σ, targets) when the
+        // left/right targets do not depend on y (no parabolic profile, no own velocity):
+        // formed once, at the first such row.
+        let y_free = |side: &Side, opp: &Side| match side {
+            Side::VelocityInlet { parabolic, .. } => !parabolic,
+            Side::PressureOutlet { .. } => matches!(
+                opp,
+                Side::VelocityInlet {
+                    parabolic: false,
+                    ..
+                }
+            ),
+            _ => false,
+        };
+        let x_uniform = (!left || y_free(&sides.left, &sides.right))
+            && (!right || y_free(&sides.right, &sides.left));
+        let mut pattern = false;
         for y in 0..ny {
             let gy = place.y0 + y;
             let in_y = (bottom && gy < w) || (top && gy + w >= place.ny_global);
             let s_y = (gy as f64 + 0.5) / place.ny_global as f64;
+            let reuse = pattern && !in_y && x_uniform;
+            pattern = !in_y && x_uniform;
+            if reuse {
+                Self::relax_row(pops, y as isize, &cells, &sig, &rho_t, &ux, &uy);
+                continue;
+            }
             cells.clear();
             if in_y {
                 cells.extend(0..nx);
@@ -151,12 +174,25 @@ impl Sponge {
                     }
                 }
             }
-            for q in 0..Q {
-                let row = pops.post_row_mut(q, yi);
-                for &x in &cells {
-                    let feq = equilibrium(q, rho_t[x], ux[x], uy[x]);
-                    row[x] -= sig[x] * (row[x] - feq);
-                }
+            Self::relax_row(pops, yi, &cells, &sig, &rho_t, &ux, &uy);
+        }
+    }
+
+    /// f ← f − σ (f − f^eq(ρ_t, u_t)) of the `cells` of row `y`, per direction.
+    fn relax_row(
+        pops: &mut Populations,
+        y: isize,
+        cells: &[usize],
+        sig: &[f64],
+        rho_t: &[f64],
+        ux: &[f64],
+        uy: &[f64],
+    ) {
+        for q in 0..Q {
+            let row = pops.post_row_mut(q, y);
+            for &x in cells {
+                let feq = equilibrium(q, rho_t[x], ux[x], uy[x]);
+                row[x] -= sig[x] * (row[x] - feq);
             }
         }
     }
