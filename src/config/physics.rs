@@ -35,9 +35,20 @@ pub fn physics_params(case: &Case) -> BTreeMap<String, String> {
 
 /// The physics parameters of a case given as TOML text (as a checkpoint stores it); `None`
 /// when the text does not parse.
+///
+/// The text is read through today's schema first, so a key added since the checkpoint was
+/// written takes its default. Every new key's default is the behaviour of the code before it
+/// (the stored digests of `tests/results_digest.rs` hold that), so a checkpoint of an older
+/// build compares equal to the same case today instead of naming `key (absent → default)`.
+/// A text today's schema refuses (a key since removed) is compared as it stands, and the
+/// key is named.
 pub fn physics_params_of_text(text: &str) -> Option<BTreeMap<String, String>> {
     let t: toml::Table = toml::from_str(text).ok()?;
-    Some(params_of_value(&toml::Value::Table(t)))
+    let v = toml::Value::Table(t);
+    if let Ok(case) = v.clone().try_into::<Case>() {
+        return Some(physics_params(&case));
+    }
+    Some(params_of_value(&v))
 }
 
 fn params_of_value(v: &toml::Value) -> BTreeMap<String, String> {
@@ -137,5 +148,37 @@ mod tests {
         // The stored text round-trips to the same parameters.
         let text = toml::to_string(&a).unwrap();
         assert_eq!(physics_params_of_text(&text).unwrap(), pa);
+    }
+
+    /// Broke at the merge of `ibm.slip_tolerance` and `ibm.solver`: a checkpoint written
+    /// before those keys existed was refused, "ibm.slip_tolerance (absent → 0.0)".
+    #[test]
+    fn checkpoint_text_of_an_older_schema_compares_equal_when_new_keys_hold_their_defaults() {
+        let a = crate::config::load_str(CASE, "t", &[]).unwrap();
+        let mut t: toml::Table = toml::from_str(&toml::to_string(&a).unwrap()).unwrap();
+        let ibm = t.get_mut("ibm").and_then(|v| v.as_table_mut()).unwrap();
+        assert!(ibm.remove("slip_tolerance").is_some() && ibm.remove("solver").is_some());
+        let old_text = toml::to_string(&t).unwrap();
+        let pa = physics_params(&a);
+        let old = physics_params_of_text(&old_text).unwrap();
+        assert!(
+            differing_keys(&old, &pa).is_empty(),
+            "{:?}",
+            differing_keys(&old, &pa)
+        );
+        // A changed value is still named, and so is a key today's schema does not know.
+        let b = crate::config::load_str(CASE, "t", &["ibm.slip_tolerance=1e-4".into()]).unwrap();
+        assert_eq!(
+            differing_keys(&old, &physics_params(&b)),
+            vec!["ibm.slip_tolerance (0.0 → 0.0001)"]
+        );
+        t.get_mut("ibm")
+            .and_then(|v| v.as_table_mut())
+            .unwrap()
+            .insert("removed_key".into(), toml::Value::Integer(3));
+        let gone = physics_params_of_text(&toml::to_string(&t).unwrap()).unwrap();
+        assert!(differing_keys(&gone, &pa)
+            .iter()
+            .any(|k| k.starts_with("ibm.removed_key (3 → absent)")));
     }
 }
