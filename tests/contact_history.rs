@@ -274,26 +274,18 @@ fn checkpoint_particle_state_is_typed_arrays_h5py_reads() {
         "the pressed pair is in contact at step 200"
     );
     drop(r);
-    let py = python();
     let script = format!(
         "import h5py\nf = h5py.File({:?}, 'r')\ng = f[{g:?}]\n\
          print(g['pos'].shape, g['pos'].dtype, g['pair_history/keys'].shape, \
          g['pair_history/keys'].dtype, float(abs(g['pair_history/spring'][...]).max()) > 1e-4)",
         ck.to_str().unwrap()
     );
-    let o = std::process::Command::new(&py)
-        .args(["-c", &script])
-        .output()
-        .unwrap();
-    if !o.status.success() && String::from_utf8_lossy(&o.stderr).contains("No module named") {
-        skip(
-            "checkpoint_particle_state_is_typed_arrays_h5py_reads",
-            "no h5py in the Python environment (scripts/test installs it)",
-        );
+    let Some(txt) = h5py_script(
+        "checkpoint_particle_state_is_typed_arrays_h5py_reads",
+        &script,
+    ) else {
         return;
-    }
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let txt = String::from_utf8_lossy(&o.stdout);
+    };
     assert_eq!(txt.trim(), "(2, 2) float64 (1, 2) uint64 True");
 }
 
@@ -370,24 +362,19 @@ fn damaged_typed_particle_state_is_refused_naming_the_dataset() {
     let part = d.join("part");
     run_ok(1, &case, &part, &["--set", "time.end=0.04"]);
     let ck = checkpoint(&part, 200);
-    let py = python();
     let script = format!(
         "import h5py\nf = h5py.File({:?}, 'r+')\nd = f['particle_state/vel']\nv = d[...]\n\
          v[0, 0] += 1e-9\nd[...] = v\nf.close()",
         ck.to_str().unwrap()
     );
-    let o = std::process::Command::new(&py)
-        .args(["-c", &script])
-        .output()
-        .unwrap();
-    if !o.status.success() && String::from_utf8_lossy(&o.stderr).contains("No module named") {
-        skip(
-            "damaged_typed_particle_state_is_refused_naming_the_dataset",
-            "no h5py in the Python environment (scripts/test installs it)",
-        );
+    if h5py_script(
+        "damaged_typed_particle_state_is_refused_naming_the_dataset",
+        &script,
+    )
+    .is_none()
+    {
         return;
     }
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let o = mpirun(
         1,
         1,
@@ -405,4 +392,23 @@ fn damaged_typed_particle_state_is_refused_naming_the_dataset() {
     let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("error")).collect();
     assert_eq!(lines.len(), 1, "{err}");
     assert!(lines[0].contains("particle_state/vel"), "{err}");
+}
+
+/// Run `script` with the test Python (h5py): its standard output, or `None` after
+/// recording `test` as skipped when the environment has no h5py (scripts/test installs
+/// it); any other failure fails the test.
+fn h5py_script(test: &str, script: &str) -> Option<String> {
+    let o = std::process::Command::new(python())
+        .args(["-c", script])
+        .output()
+        .unwrap();
+    if !o.status.success() && String::from_utf8_lossy(&o.stderr).contains("No module named") {
+        skip(
+            test,
+            "no h5py in the Python environment (scripts/test installs it)",
+        );
+        return None;
+    }
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    Some(String::from_utf8_lossy(&o.stdout).into_owned())
 }

@@ -375,7 +375,16 @@ impl MultiDirectForcing {
             return Ok(());
         }
         self.correction_dirty = true;
-        let w0 = slab.own_in_window().start * nx;
+        self.correction_from_force(fields, slab.own_in_window().start * nx, nx);
+        Ok(())
+    }
+
+    /// The velocity correction Δu = f/(2ρ) (Guo's half force) of the force field now in
+    /// `fx`, `fy`, at the cells the plan spreads to on the own rows (window offset `w0`,
+    /// row length `nx`), then copied to the rows that are images of own rows; the halo
+    /// rows are left to the caller's exchange. Each cell on its own: the same bits on the
+    /// parallel and the serial path.
+    fn correction_from_force(&mut self, fields: WindowFields<'_>, w0: usize, nx: usize) {
         // f, hence Δu, is zero outside the cells spreading writes (zeroed at begin).
         let (fx, fy) = (&self.fx, &self.fy);
         let rho = &fields.rho[w0..w0 + fx.len()];
@@ -404,7 +413,6 @@ impl MultiDirectForcing {
             self.dux.copy_within(src..src + nx, dst);
             self.duy.copy_within(src..src + nx, dst);
         }
-        Ok(())
     }
 
     /// [`MultiDirectForcing::run`] with a fixed number of iterations: the slip is measured

@@ -169,22 +169,7 @@ impl MultiDirectForcing {
         self.clear_force_cells();
         self.plan
             .spread(&self.step_force, &mut self.fx, &mut self.fy)?;
-        let w0 = slab.own_in_window().start * nx;
-        let (fx, fy) = (&self.fx, &self.fy);
-        let rho = &fields.rho[w0..w0 + fx.len()];
-        let w1 = w0 + fx.len();
-        {
-            let (dux, duy) = (&mut self.dux[w0..w1], &mut self.duy[w0..w1]);
-            self.plan.for_entry_cells(|c| {
-                dux[c] = fx[c] / (2.0 * rho[c]);
-                duy[c] = fy[c] / (2.0 * rho[c]);
-            });
-        }
-        for &(k, o) in &self.images {
-            let (src, dst) = (w0 + o * nx, k * nx);
-            self.dux.copy_within(src..src + nx, dst);
-            self.duy.copy_within(src..src + nx, dst);
-        }
+        self.correction_from_force(fields, slab.own_in_window().start * nx, nx);
         self.correction_dirty = true;
         exchange(&mut self.dux, &mut self.duy)?;
         self.plan.interpolate(&self.dux, &self.duy, out)?;
