@@ -31,7 +31,10 @@ KIND is one of
                  c_L,min (peaks interpolated by a parabola through the three samples
                  around each), St = f D/U_mean with f from the lift's upward zero crossings
                  (interpolated linearly, about the window's mean lift), and the lift's
-                 symmetry |c_L,max + c_L,min|, against the Schaefer-Turek ranges.
+                 asymmetry c_L,max + c_L,min, against the Schaefer-Turek ranges; the
+                 asymmetry against that of the FEATFLOW reference solution (-0.0347: the
+                 cylinder is 5 mm below the axis; --symmetry-about 0 for a centred one),
+                 and each figure's deviation from that reference is printed.
 
 OUTDIR holds the run's output: particles.csv (step,time,id,x,y,theta,vx,vy,omega,fx,fy,
 torque; SI, forces per unit depth), summary.json and fields_<step>.h5 (rho (ny, nx) in
@@ -75,6 +78,14 @@ DP_REF = 0.11752            # Pa
 CD_MAX_RANGE_2D2 = (3.22, 3.24)
 CL_MAX_RANGE_2D2 = (0.99, 1.01)
 ST_RANGE_2D2 = (0.295, 0.305)
+# The FEATFLOW reference solution of 2D-2 (Turek's group, TU Dortmund: the DFG benchmark
+# results on the FEATFLOW benchmark pages, "dfg_benchmark2_re100", finest level, Q2/P1 in
+# space): c_D,max 3.22739, c_L,max 0.98657, c_L peak-to-peak 2.00787 (so c_L,min
+# -1.02130), St 0.30188. It lies below the 1996 c_L,max range, and its lift is not
+# symmetric: the cylinder's centre is 5 mm below the channel's axis (y = 0.2 m of 0.41 m),
+# so c_L,max + c_L,min = -0.0347 is physical, and the symmetry check is taken about it.
+FEATFLOW_2D2 = dict(cd_max=3.22739, cl_max=0.98657, cl_min=0.98657 - 2.00787, st=0.30188)
+SYMMETRY_2D2 = FEATFLOW_2D2["cl_max"] + FEATFLOW_2D2["cl_min"]
 
 # ---- defaults per kind (the parameters of the cases in cases/) ----
 DEFAULTS = {
@@ -585,12 +596,19 @@ def check_cylinder2d2(args, rep):
               f"{cl_max:.4f} in [{lo:g}, {hi:g}]?")
     rep.info("c_L,min", f"{cl_min:.4f}; mean c_L {level:+.4f}, mean c_D "
              f"{float(np.mean(cd[w])):.4f}")
-    rep.check(abs(cl_max + cl_min) <= args.symmetry_tol, "symmetry",
-              f"|c_L,max + c_L,min| = {abs(cl_max + cl_min):.4f} (limit {args.symmetry_tol:g})")
+    asym = cl_max + cl_min
+    rep.check(abs(asym - args.symmetry_about) <= args.symmetry_tol, "symmetry",
+              f"c_L,max + c_L,min = {asym:+.4f}, {asym - args.symmetry_about:+.4f} from "
+              f"{args.symmetry_about:+.4f} (limit {args.symmetry_tol:g})")
     lo, hi = args.st_range
     rep.check(in_range(st, args.st_range), "St",
               f"{st:.4f} in [{lo:g}, {hi:g}]? (f = {1.0 / period:.4f} Hz from {len(up)} "
               f"upward crossings; from the maxima' spacing {st_peaks:.4f})")
+    ref = FEATFLOW_2D2
+    rep.info("FEATFLOW", "against the reference solution: " + ", ".join(
+        f"{name} {v:.4f} ({100 * (v / ref[key] - 1):+.2f} %)"
+        for name, key, v in (("c_D,max", "cd_max", cd_max), ("c_L,max", "cl_max", cl_max),
+                             ("c_L,min", "cl_min", cl_min), ("St", "st", st))))
     if args.plot:
         plot_cylinder2d2(args, t, cd, cl, (t0, t1))
 
@@ -902,14 +920,17 @@ def self_test():
     _fake_polygons18(j("p18_moving"), moving=True)
     _fake_cylinder(j("cyl"), 5.60, 0.011, 0.1180)
     _fake_cylinder(j("cyl_bad"), 5.90, 0.011, 0.1180)
-    _fake_cylinder2d2(j("st2"), 1.0, grow=0.5)
+    _fake_cylinder2d2(j("st2"), 1.01, cl_off=0.5 * SYMMETRY_2D2, grow=0.5)
+    _fake_cylinder2d2(j("st2_centred"), 1.0, grow=0.5)
     _fake_cylinder2d2(j("st2_low"), 0.964, cl_off=-0.016, grow=0.5)
-    _fake_cylinder2d2(j("st2_skew"), 1.0, cl_off=-0.012, grow=0.5)
+    _fake_cylinder2d2(j("st2_skew"), 1.0, cl_off=+0.012, grow=0.5)
     _fake_cylinder2d2(j("st2_slow"), 1.0, st=0.31, grow=0.5)
     _fake_cylinder2d2(j("st2_growing"), 1.0, grow=2.0)
     plot = j("plot.png")
     cases = [
         (["cylinder2d2", j("st2"), "--plot", plot], 0),
+        (["cylinder2d2", j("st2_centred")], 1),
+        (["cylinder2d2", j("st2_centred"), "--symmetry-about", "0"], 0),
         (["cylinder2d2", j("st2_low")], 1),
         (["cylinder2d2", j("st2_low"), "--cl-max-range", "0.94", "0.99",
           "--symmetry-tol", "0.04"], 0),
@@ -1044,7 +1065,11 @@ def parse(argv):
                     default=list(ST_RANGE_2D2),
                     help="cylinder2d2: allowed St (Schaefer-Turek: 0.295 0.305)")
     ap.add_argument("--symmetry-tol", type=float, default=0.01,
-                    help="cylinder2d2: largest |c_L,max + c_L,min| (0.01)")
+                    help="cylinder2d2: largest |c_L,max + c_L,min - ABOUT| (0.01)")
+    ap.add_argument("--symmetry-about", type=float, default=SYMMETRY_2D2, metavar="ABOUT",
+                    help="cylinder2d2: the expected c_L,max + c_L,min (the FEATFLOW "
+                         f"reference's {SYMMETRY_2D2:.4f}: the cylinder is 5 mm below the "
+                         "axis; 0 for a centred one)")
     ap.add_argument("--periodic-tol", type=float, default=2e-3,
                     help="cylinder2d2: successive lift maxima agree within this (absolute, "
                          "in c_L) and successive periods within this fraction (2e-3)")

@@ -271,8 +271,10 @@ fn shedding_cylinder_lift_beats_the_fixed_passes_and_strouhal_is_within_2_percen
     // issue's goal (within 3 % of 1.00) is NOT met at this resolution (the diffuse interface,
     // README); 0.88 fails the fixed passes' 0.848 and passes 0.909 with 0.03 of margin for
     // the ±0.02 the lift moves with the retraction. c_D,max within 3 % of the range
-    // (3.12–3.34; 3.329 is +2.7 % above 3.24). Symmetry 0.04: c_L,max + c_L,min = −0.034
-    // is physical (the cylinder is 5 mm below the axis; centred −0.005).
+    // (3.12–3.34; 3.329 is +2.7 % above 3.24). Symmetry: c_L,max + c_L,min = −0.034 is
+    // physical (the cylinder is 5 mm below the axis; centred −0.005): the check's default
+    // takes it within 0.01 of the FEATFLOW reference solution's −0.0347 (c_L,max 0.98657,
+    // c_L,min −1.02130; check_case.py FEATFLOW_2D2).
     let test = "shedding_cylinder_lift_beats_the_fixed_passes_and_strouhal_is_within_2_percent_at_schafer_turek_2d2_d_over_h_20";
     if !checker_available(test) {
         return;
@@ -300,8 +302,6 @@ fn shedding_cylinder_lift_beats_the_fixed_passes_and_strouhal_is_within_2_percen
             "--cd-max-range",
             "3.12",
             "3.34",
-            "--symmetry-tol",
-            "0.04",
         ],
     );
 }
