@@ -305,3 +305,45 @@ fn shedding_cylinder_lift_beats_the_fixed_passes_and_strouhal_is_within_2_percen
         ],
     );
 }
+
+#[test]
+fn sound_of_an_impulsive_start_is_absorbed_below_half_a_percent_by_layers_on_all_four_sides() {
+    // Issue #22: a fixed cylinder at Re = 40 in a 40 D × 40 D box (inlet, outlet, periodic
+    // y), started impulsively; the steady wake leaves only sound in c_D. check_case.py
+    // sound: max |c_D − quadratic trend| over 20–40 D/U below ±0.5 % of the mean (the
+    // issue's bound). The case as it is (layers of 40 cells, σ 0.5, at all four sides):
+    // measured ±0.049 %. With the layers at the inlet and the outlet only, the cylinder's
+    // periodic images ring on (±1.36 %): the check must fail then, which shows that the
+    // layers on the periodic sides are what absorbs it.
+    let test =
+        "sound_of_an_impulsive_start_is_absorbed_below_half_a_percent_by_layers_on_all_four_sides";
+    if !checker_available(test) {
+        return;
+    }
+    let dir = run_case("sponge4", "cylinder_sponge.toml", &[]);
+    check_case("sound", &dir, &[]);
+    let dir2 = run_case(
+        "sponge2",
+        "cylinder_sponge.toml",
+        &["boundary.sponge.sides=[\"left\", \"right\"]"],
+    );
+    let script = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("scripts")
+        .join("check_case.py");
+    let o = Command::new(python())
+        .arg(&script)
+        .args(["sound", dir2.to_str().unwrap()])
+        .output()
+        .expect("cannot start the checker's Python");
+    let text = String::from_utf8_lossy(&o.stdout);
+    println!(
+        "check_case.py sound {} (inlet and outlet layers only):\n{text}",
+        dir2.display()
+    );
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "without layers on the periodic sides the ringing should exceed ±0.5 %:\n{text}"
+    );
+    assert!(text.contains("FAIL  oscillation"), "{text}");
+}

@@ -24,7 +24,7 @@
 //! # fluid.body_force_waveform multiply the given value by a(t):
 //! #   { kind = "sine", period = 0.5, phase = 0.0, mean = 1.0, amplitude = 0.2 }  (s, rad)
 //! #   { kind = "table", points = [[0.0, 0.0], [1.0, 1.0]] }  (t in s; ends held outside)
-//! # Absorbing layers next to open sides (src/lbm/sponge.rs):
+//! # Absorbing layers next to open or periodic sides (src/lbm/sponge.rs):
 //! # sponge = { width = 40, strength = 0.5, sides = ["left", "right"] }   # in [boundary]
 //! [time]
 //! end = 2.0                      # s of simulated time
@@ -444,8 +444,9 @@ pub struct Boundary {
 }
 
 /// Absorbing layers (`boundary.sponge = { width = 40, strength = 0.5, sides = ["left",
-/// "right"] }`): over `width` cells next to each listed side (a velocity inlet or a
-/// pressure outlet), the post-collision populations relax towards the side's target
+/// "right"] }`): over `width` cells next to each listed side (a velocity inlet, a
+/// pressure outlet, or a periodic side: the far field), the post-collision populations
+/// relax towards the side's target
 /// equilibrium, f ← f − σ(d)(f − f^eq), with σ(d) = strength · ((width − d)/width)², d the
 /// distance from the side in cells, so that sound and vortices leave instead of being
 /// reflected (Xu & Sagaut 2013, J. Comput. Phys. 245, 14–42). Targets and the equation:
@@ -706,7 +707,8 @@ fn check_waveform(key: &str, w: Option<&Waveform>) -> Result<(), ConfigError> {
 }
 
 impl Case {
-    /// `boundary.sponge`: a width that fits, a strength in (0, 1], open sides only.
+    /// `boundary.sponge`: a width that fits, a strength in (0, 1], open or periodic sides
+    /// only.
     fn validate_sponge(&self) -> Result<(), ConfigError> {
         let b = &self.boundary;
         let Some(sp) = &b.sponge else {
@@ -728,14 +730,16 @@ impl Case {
             let i = s.index();
             if !matches!(
                 specs[i],
-                SideSpec::VelocityInlet { .. } | SideSpec::PressureOutlet { .. }
+                SideSpec::VelocityInlet { .. }
+                    | SideSpec::PressureOutlet { .. }
+                    | SideSpec::Periodic
             ) {
                 return Err(bad(
                     "boundary.sponge.sides",
                     names[i],
                     &format!(
-                        "a sponge needs an open side: boundary.{} is not a velocity_inlet or \
-                         pressure_outlet",
+                        "a sponge needs an open or periodic side: boundary.{} is not a \
+                         velocity_inlet, pressure_outlet or periodic",
                         names[i]
                     ),
                 ));

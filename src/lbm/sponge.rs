@@ -17,6 +17,13 @@
 //! field of a channel or a box), else the cell's own velocity (then only the density and
 //! the non-equilibrium part relax).
 //!
+//! A periodic side may carry a layer too: it relaxes towards the far field, ρ_t = the
+//! density of the case's pressure outlet (1 without one) and u_t = the velocity of its
+//! uniform velocity inlet (the cell's own velocity without one). Across the wrap the two
+//! layers of a periodic direction form one band of twice the width, which takes out the
+//! sound of the periodic images (a body hears its own images through a periodic direction;
+//! layers at the inlet and the outlet never see that sound, which runs along the side).
+//!
 //! Where two layers meet (a corner) the larger σ and its side's target win. Only the
 //! layers' cells are visited; a case without a sponge never calls this.
 
@@ -35,9 +42,37 @@ pub struct Sponge {
     pub sides: [bool; 4],
 }
 
+/// The far field of a case, for the layers of periodic sides: (ρ of its first pressure
+/// outlet, else 1; u of its first uniform velocity inlet, else `None`: the cell's own).
+fn far_field(sides: &Sides) -> (f64, Option<[f64; 2]>) {
+    let all = [&sides.left, &sides.right, &sides.bottom, &sides.top];
+    let rho = all
+        .iter()
+        .find_map(|s| match s {
+            Side::PressureOutlet { rho } => Some(*rho),
+            _ => None,
+        })
+        .unwrap_or(1.0);
+    let u = all.iter().find_map(|s| match s {
+        Side::VelocityInlet {
+            u,
+            parabolic: false,
+            ..
+        } => Some(*u),
+        _ => None,
+    });
+    (rho, u)
+}
+
 /// Target (ρ, u) of a layer at profile coordinate `s` ∈ [0, 1] along its side, given the
-/// opposite side; `None` for the velocity: the cell's own.
-fn target(side: &Side, opposite: &Side, s: f64) -> (f64, Option<[f64; 2]>) {
+/// opposite side and the far field ([`far_field`], for periodic sides); `None` for the
+/// velocity: the cell's own.
+fn target(
+    side: &Side,
+    opposite: &Side,
+    s: f64,
+    far: (f64, Option<[f64; 2]>),
+) -> (f64, Option<[f64; 2]>) {
     let inlet = |side: &Side| match *side {
         Side::VelocityInlet { u, parabolic, .. } => {
             let a = if parabolic { 4.0 * s * (1.0 - s) } else { 1.0 };
@@ -48,7 +83,8 @@ fn target(side: &Side, opposite: &Side, s: f64) -> (f64, Option<[f64; 2]>) {
     match side {
         Side::VelocityInlet { .. } => (1.0, inlet(side)),
         Side::PressureOutlet { rho } => (*rho, inlet(opposite)),
-        // Validated: layers sit on open sides only.
+        Side::Periodic => far,
+        // Validated: layers sit on open or periodic sides only.
         _ => (1.0, None),
     }
 }
@@ -93,6 +129,7 @@ impl Sponge {
         let x_uniform = (!left || y_free(&sides.left, &sides.right))
             && (!right || y_free(&sides.right, &sides.left));
         let mut pattern = false;
+        let far = far_field(sides);
         for y in 0..ny {
             let gy = place.y0 + y;
             let in_y = (bottom && gy < w) || (top && gy + w >= place.ny_global);
@@ -141,7 +178,7 @@ impl Sponge {
                 let Some((sg, side, opp, s)) = best else {
                     return false;
                 };
-                let (r, u) = target(side, opp, s);
+                let (r, u) = target(side, opp, s, far);
                 sig[x] = sg;
                 rho_t[x] = r;
                 match u {
@@ -239,5 +276,69 @@ mod tests {
         let jx: f64 = (0..Q).map(|q| pops.get(q, 19, 1) * CX[q] as f64).sum();
         let want = 0.19 * 1.01 * 0.02 + 0.81 * 0.05;
         assert!((jx - want).abs() < 1e-12, "{jx} vs {want}");
+    }
+
+    #[test]
+    fn periodic_layers_relax_to_the_far_field_across_the_wrap() {
+        // 6 × 10 cells, y periodic, layers of 3 cells at the bottom and the top: rows 0-2
+        // and 7-9 form one band across the wrap; rows 3-6 are untouched.
+        let place = SlabPlace {
+            nx: 6,
+            ny_global: 10,
+            y0: 0,
+            ny: 10,
+        };
+        let mut pops = Populations::new(6, 10);
+        macroscopic::initialise(&mut pops, 0, |_, _| (1.02, 0.01, 0.003));
+        let sides = Sides {
+            left: Side::VelocityInlet {
+                u: [0.05, 0.0],
+                parabolic: false,
+                ramp_steps: 0.0,
+            },
+            right: Side::PressureOutlet { rho: 0.99 },
+            bottom: Side::Periodic,
+            top: Side::Periodic,
+        };
+        let sp = Sponge {
+            width: 3,
+            strength: 1.0,
+            sides: [false, false, true, true],
+        };
+        sp.apply(&mut pops, &sides, &place);
+        let moments = |y: isize| {
+            let (mut r, mut jx, mut jy) = (0.0, 0.0, 0.0);
+            for q in 0..Q {
+                let f = pops.get(q, 2, y);
+                (r, jx, jy) = (r + f, jx + f * CX[q] as f64, jy + f * CY[q] as f64);
+            }
+            (r, jx, jy)
+        };
+        // Outermost rows (0 and 9): σ = ((3 − 0.5)/3)² of the way to the far field
+        // (ρ = 0.99 of the outlet, u = the inlet's (0.05, 0)), the same on both sides.
+        let sg = (2.5f64 / 3.0).powi(2);
+        for y in [0, 9] {
+            let (r, jx, jy) = moments(y);
+            assert!(
+                (r - (1.02 + sg * (0.99 - 1.02))).abs() < 1e-12,
+                "row {y}: ρ {r}"
+            );
+            let want_jx = (1.0 - sg) * 1.02 * 0.01 + sg * 0.99 * 0.05;
+            assert!(
+                (jx - want_jx).abs() < 1e-12,
+                "row {y}: jx {jx} vs {want_jx}"
+            );
+            assert!(
+                (jy - (1.0 - sg) * 1.02 * 0.003).abs() < 1e-12,
+                "row {y}: jy {jy}"
+            );
+        }
+        for y in 3..7 {
+            assert_eq!(
+                pops.get(5, 2, y),
+                equilibrium(5, 1.02, 0.01, 0.003),
+                "row {y}"
+            );
+        }
     }
 }
