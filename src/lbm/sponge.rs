@@ -240,26 +240,39 @@ mod tests {
     use super::*;
     use crate::lbm::macroscopic;
 
-    #[test]
-    fn layer_relaxes_to_the_outlet_density_and_leaves_the_interior_alone() {
+    /// A one-slab box of `nx` × `ny` cells at the uniform equilibrium of (ρ, u): a uniform
+    /// inlet of (0.05, 0) at the left, an outlet of density `rho_out` at the right, y
+    /// periodic.
+    fn inlet_outlet_box(
+        nx: usize,
+        ny: usize,
+        rho_out: f64,
+        (rho, ux, uy): (f64, f64, f64),
+    ) -> (SlabPlace, Populations, Sides) {
         let place = SlabPlace {
-            nx: 20,
-            ny_global: 4,
+            nx,
+            ny_global: ny,
             y0: 0,
-            ny: 4,
+            ny,
         };
-        let mut pops = Populations::new(20, 4);
-        macroscopic::initialise(&mut pops, 0, |_, _| (1.01, 0.02, 0.0));
+        let mut pops = Populations::new(nx, ny);
+        macroscopic::initialise(&mut pops, 0, |_, _| (rho, ux, uy));
         let sides = Sides {
             left: Side::VelocityInlet {
                 u: [0.05, 0.0],
                 parabolic: false,
                 ramp_steps: 0.0,
             },
-            right: Side::PressureOutlet { rho: 1.0 },
+            right: Side::PressureOutlet { rho: rho_out },
             bottom: Side::Periodic,
             top: Side::Periodic,
         };
+        (place, pops, sides)
+    }
+
+    #[test]
+    fn layer_relaxes_to_the_outlet_density_and_leaves_the_interior_alone() {
+        let (place, mut pops, sides) = inlet_outlet_box(20, 4, 1.0, (1.01, 0.02, 0.0));
         let sp = Sponge {
             width: 5,
             strength: 1.0,
@@ -282,24 +295,7 @@ mod tests {
     fn periodic_layers_relax_to_the_far_field_across_the_wrap() {
         // 6 × 10 cells, y periodic, layers of 3 cells at the bottom and the top: rows 0-2
         // and 7-9 form one band across the wrap; rows 3-6 are untouched.
-        let place = SlabPlace {
-            nx: 6,
-            ny_global: 10,
-            y0: 0,
-            ny: 10,
-        };
-        let mut pops = Populations::new(6, 10);
-        macroscopic::initialise(&mut pops, 0, |_, _| (1.02, 0.01, 0.003));
-        let sides = Sides {
-            left: Side::VelocityInlet {
-                u: [0.05, 0.0],
-                parabolic: false,
-                ramp_steps: 0.0,
-            },
-            right: Side::PressureOutlet { rho: 0.99 },
-            bottom: Side::Periodic,
-            top: Side::Periodic,
-        };
+        let (place, mut pops, sides) = inlet_outlet_box(6, 10, 0.99, (1.02, 0.01, 0.003));
         let sp = Sponge {
             width: 3,
             strength: 1.0,
