@@ -7,6 +7,7 @@ pub mod memory;
 pub mod physics;
 pub mod schema;
 pub mod units;
+mod validate;
 
 pub use schema::*;
 pub use units::Derived;
