@@ -24,28 +24,7 @@ use std::process::Command;
 /// `true` when [`python`] can import what `check_case.py` needs (numpy, h5py); otherwise
 /// records the skip of `test` and returns `false`.
 fn checker_available(test: &str) -> bool {
-    let py = python();
-    match Command::new(&py)
-        .args(["-c", "import numpy, h5py"])
-        .output()
-    {
-        Ok(o) if o.status.success() => true,
-        Ok(o) => {
-            skip(
-                test,
-                &format!(
-                    "{py} cannot import numpy and h5py (set POLYLBM_PYTHON to the venv of \
-                     scripts/requirements.txt): {}",
-                    String::from_utf8_lossy(&o.stderr).trim()
-                ),
-            );
-            false
-        }
-        Err(e) => {
-            skip(test, &format!("cannot start {py}: {e}"));
-            false
-        }
-    }
+    python_imports(test, "numpy, h5py")
 }
 
 /// Run `cases/FILE` on 1 rank × 2 threads with the `--set` overrides `sets`; returns its

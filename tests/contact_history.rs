@@ -396,19 +396,15 @@ fn damaged_typed_particle_state_is_refused_naming_the_dataset() {
 
 /// Run `script` with the test Python (h5py): its standard output, or `None` after
 /// recording `test` as skipped when the environment has no h5py (scripts/test installs
-/// it); any other failure fails the test.
+/// it); any failure of the script itself fails the test.
 fn h5py_script(test: &str, script: &str) -> Option<String> {
+    if !python_imports(test, "h5py") {
+        return None;
+    }
     let o = std::process::Command::new(python())
         .args(["-c", script])
         .output()
         .unwrap();
-    if !o.status.success() && String::from_utf8_lossy(&o.stderr).contains("No module named") {
-        skip(
-            test,
-            "no h5py in the Python environment (scripts/test installs it)",
-        );
-        return None;
-    }
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     Some(String::from_utf8_lossy(&o.stdout).into_owned())
 }

@@ -191,19 +191,13 @@ fn sinusoidal_inlet_reaches_the_interior_in_phase() {
     // cases/inlet_sine.toml (≈ 3 s): the probe's fitted phase within 0.01 rad of the
     // inlet's, amplitude within 1 % of the standing-wave factor cos(k(L − x))/cos(kL)
     // (the case header derives both).
-    let py = python();
-    match Command::new(&py)
-        .args(["-c", "import numpy, h5py"])
-        .output()
-    {
-        Ok(o) if o.status.success() => {}
-        _ => {
-            return skip(
-                "sinusoidal_inlet_reaches_the_interior_in_phase",
-                &format!("{py} cannot import numpy and h5py (set POLYLBM_PYTHON)"),
-            )
-        }
+    if !python_imports(
+        "sinusoidal_inlet_reaches_the_interior_in_phase",
+        "numpy, h5py",
+    ) {
+        return;
     }
+    let py = python();
     let out = scratch("inlet-sine").join("out");
     let c = case("inlet_sine.toml");
     let args = [

@@ -19,18 +19,13 @@ fn run(tag: &str, ranks: usize) -> PathBuf {
 /// What `vtkHDFReader` reads of the steps' files, or `None` (recorded as a skip) when the
 /// Python environment has no `vtk`.
 fn vtk_read(out: &Path, steps: &[u64]) -> Option<serde_json::Value> {
-    let py = python();
-    let has_vtk = Command::new(&py)
-        .args(["-c", "import vtkmodules.vtkIOHDF"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !has_vtk {
-        skip(
-            "vtkhdf_outputs_are_read_by_vtks_own_reader",
-            "no `vtk` Python package (scripts/test installs it)",
-        );
+    if !python_imports(
+        "vtkhdf_outputs_are_read_by_vtks_own_reader",
+        "vtkmodules.vtkIOHDF",
+    ) {
         return None;
     }
+    let py = python();
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/vtkhdf_read.py");
     let mut c = Command::new(&py);
     c.arg(script).arg(out);

@@ -341,3 +341,30 @@ pub fn skip(name: &str, reason: &str) {
 pub fn python() -> String {
     std::env::var("POLYLBM_PYTHON").unwrap_or_else(|_| "python3".into())
 }
+
+/// Whether [`python`] can `import modules` (e.g. `"numpy, h5py"`); if it cannot, or cannot
+/// start, `test` is recorded as skipped with the reason ([`skip`]) and the caller returns.
+pub fn python_imports(test: &str, modules: &str) -> bool {
+    let py = python();
+    match Command::new(&py)
+        .args(["-c", &format!("import {modules}")])
+        .output()
+    {
+        Ok(o) if o.status.success() => true,
+        Ok(o) => {
+            skip(
+                test,
+                &format!(
+                    "{py} cannot import {modules} (set POLYLBM_PYTHON to the venv of \
+                     scripts/requirements.txt, which scripts/test makes): {}",
+                    String::from_utf8_lossy(&o.stderr).trim()
+                ),
+            );
+            false
+        }
+        Err(e) => {
+            skip(test, &format!("cannot start {py}: {e}"));
+            false
+        }
+    }
+}
