@@ -5,6 +5,12 @@
 //! cells does not depend on the order the boxes came in (nor on the decomposition, for
 //! boxes given in global columns).
 
+/// Gaps between a row's spans shorter than this (cells) are swept with the forced kernel
+/// ([`RowSpans::runs`]).
+/// Measured on the 500-polygon case (falling, 1 thread), sweep ms/step: 4.57 with no gap
+/// closed, 3.7–4.0 with 8, 16, 32 or 64 (noise between them), 3.7–3.8 with every gap.
+pub const SWEEP_GAP: usize = 32;
+
 /// Disjoint, sorted column spans `[x0, x1)` of each interior row `0..ny`.
 #[derive(Clone, Debug, Default)]
 pub struct RowSpans {
@@ -85,6 +91,21 @@ impl RowSpans {
         &self.spans[self.start[y]..self.start[y + 1]]
     }
 
+    /// The spans of row y with every gap shorter than `gap` cells closed: runs `[a, b)`
+    /// that cover the spans of the row and the short gaps between them, in order.
+    ///
+    /// The sweeps run their forced kernel over these runs: a cell in a closed gap has a
+    /// zero force field, and Guo's terms of a zero force are exact zeros, so it gets the
+    /// same bits as from the unforced kernel, while a row cut into many short pieces
+    /// (one per nearby particle) cost more in kernel calls and unvectorised loop ends
+    /// than the forcing arithmetic on the gap's cells.
+    pub fn runs(&self, y: usize, gap: usize) -> Runs<'_> {
+        Runs {
+            spans: self.row(y),
+            gap,
+        }
+    }
+
     /// Cells covered.
     pub fn cells(&self) -> usize {
         self.spans.iter().map(|(a, b)| b - a).sum()
@@ -105,9 +126,50 @@ impl RowSpans {
     }
 }
 
+/// The runs of [`RowSpans::runs`].
+#[derive(Clone, Debug)]
+pub struct Runs<'a> {
+    spans: &'a [(usize, usize)],
+    gap: usize,
+}
+
+impl Iterator for Runs<'_> {
+    type Item = (usize, usize);
+
+    fn next(&mut self) -> Option<(usize, usize)> {
+        let (&(a, mut b), mut rest) = self.spans.split_first()?;
+        while let Some((&(c, d), tail)) = rest.split_first() {
+            if c >= b + self.gap {
+                break;
+            }
+            b = d;
+            rest = tail;
+        }
+        self.spans = rest;
+        Some((a, b))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn runs_close_the_gaps_shorter_than_asked_and_keep_the_others() {
+        let mut s = RowSpans::default();
+        s.begin();
+        s.add_box(0, 1, 2, 5);
+        s.add_box(0, 1, 7, 9); // gap 2 after the first
+        s.add_box(0, 1, 20, 22); // gap 11
+        s.add_box(0, 1, 25, 30); // gap 3
+        s.finish(2);
+        let runs = |g| s.runs(0, g).collect::<Vec<_>>();
+        assert_eq!(runs(0), vec![(2, 5), (7, 9), (20, 22), (25, 30)]);
+        assert_eq!(runs(3), vec![(2, 9), (20, 22), (25, 30)]);
+        assert_eq!(runs(4), vec![(2, 9), (20, 30)]);
+        assert_eq!(runs(12), vec![(2, 30)]);
+        assert_eq!(s.runs(1, 12).count(), 0, "a row without spans has no runs");
+    }
 
     #[test]
     fn first_row_outside_finds_cells_beyond_the_outer_spans() {

@@ -282,10 +282,14 @@ fn sweep<C: Collision, const FORCED: bool>(
             None => run(0, nx, false),
             Some(FieldPtrs { near, .. }) => {
                 let mut x = 0;
-                for &(a, b) in near.map_or(&whole[..], |s| s.row(y)) {
+                let mut forced = |(a, b): (usize, usize)| {
                     run(x, a, false);
                     run(a, b, true);
                     x = b;
+                };
+                match near {
+                    Some(s) => s.runs(y, super::spans::SWEEP_GAP).for_each(&mut forced),
+                    None => forced(whole[0]),
                 }
                 run(x, nx, false);
             }

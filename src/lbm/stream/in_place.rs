@@ -127,10 +127,16 @@ pub(super) fn sweep<C: Collision, const FORCED: bool>(
             None => run(0, nx, false),
             Some(fp) => {
                 let mut x = 0;
-                for &(lo, hi) in fp.near.map_or(&whole[..], |s| s.row(y)) {
+                let mut forced = |(lo, hi): (usize, usize)| {
                     run(x, lo, false);
                     run(lo, hi, true);
                     x = hi;
+                };
+                match fp.near {
+                    Some(s) => s
+                        .runs(y, crate::lbm::spans::SWEEP_GAP)
+                        .for_each(&mut forced),
+                    None => forced(whole[0]),
                 }
                 run(x, nx, false);
             }
