@@ -264,12 +264,28 @@ impl ParticleCoupling {
             if !rows.windows(2).all(|w| key(w[0]) <= key(w[1])) {
                 rows.sort_by(|a, b| key(a).partial_cmp(&key(b)).expect("finite keys"));
             }
+            // Sorted, each particle's rows are consecutive: summed in a local, one map
+            // insertion per particle (a tree search per row was most of this function).
+            // The same additions in the same order, from the same zero.
             let mut sums: BTreeMap<u64, [f64; 3]> = BTreeMap::new();
+            let mut cur: Option<(u64, [f64; 3])> = None;
             for r in rows {
-                let o = sums.entry(r[0] as u64).or_default();
+                let id = r[0] as u64;
+                let o = match &mut cur {
+                    Some((c, o)) if *c == id => o,
+                    _ => {
+                        if let Some((c, o)) = cur.take() {
+                            sums.insert(c, o);
+                        }
+                        &mut cur.insert((id, [0.0; 3])).1
+                    }
+                };
                 o[0] += r[2];
                 o[1] += r[3];
                 o[2] += r[4];
+            }
+            if let Some((c, o)) = cur {
+                sums.insert(c, o);
             }
             sums
         });

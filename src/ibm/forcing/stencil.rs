@@ -311,10 +311,19 @@ fn resolve_into<const W: usize>(
             }
         }
     }
+    // Plain index loops over copies: with the filtered iterators of before, the sum
+    // went through the stack at every term (a store-to-load chain that was a third of
+    // the plan's time). The same terms in the same order.
+    let (wrows, cols, wx, wy) = (e.wrows, e.cols, e.wx, e.wy);
     let mut sw = 0.0;
-    for k in (0..w).filter(|&k| e.wrows[k] != NONE) {
-        for a in (0..w).filter(|&a| e.cols[a] != NONE) {
-            sw += e.wy[k] * e.wx[a];
+    for k in 0..W {
+        if wrows[k] == NONE {
+            continue;
+        }
+        for a in 0..W {
+            if cols[a] != NONE {
+                sw += wy[k] * wx[a];
+            }
         }
     }
     Ok(Some((home, sw)))
