@@ -606,6 +606,7 @@ fn cmd_check(
         ),
         ("memory_bytes", d.memory_bytes.into()),
         ("streaming", toml_name(&d.streaming).into()),
+        ("storage", toml_name(&d.storage).into()),
         ("mach_limit", case.limits.mach.into()),
     ] {
         r.set(k, v);
@@ -663,11 +664,14 @@ fn cmd_check(
     r.line(
         "populations",
         format!(
-            "{:.1} MiB for the populations, fluid.streaming = {} (two_lattice {:.1} MiB, in_place {:.1} MiB)",
+            "{:.1} MiB for the populations, fluid.streaming = {}, fluid.storage = {} (f64: two_lattice {:.1} MiB, in_place {:.1} MiB; f32: two_lattice {:.1} MiB, in_place {:.1} MiB)",
             d.memory_bytes as f64 / 1048576.0,
             toml_name(&d.streaming),
+            toml_name(&d.storage),
             mib(144),
-            mib(72)
+            mib(72),
+            mib(72),
+            mib(36)
         ),
     );
     let waves = &d.driving.sides;
@@ -805,8 +809,9 @@ fn cmd_bench(
     let d = Derived::new(&case)?;
     if world.rank() == 0 {
         println!(
-            "streaming {}: {:.1} MiB of populations ({} B per cell)",
+            "streaming {}, storage {}: {:.1} MiB of populations ({} B per cell)",
             toml_name(&d.streaming),
+            toml_name(&d.storage),
             d.memory_bytes as f64 / 1048576.0,
             d.memory_bytes / d.cells.max(1)
         );

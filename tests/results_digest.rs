@@ -319,3 +319,55 @@ fn in_place_streaming_gives_the_stored_two_lattice_bits_on_1_2_and_3_ranks() {
         failures.join("\n")
     );
 }
+
+/// Issue #21, `fluid.storage = "f32"`: the f32 bits do not depend on the layout nor on the
+/// streaming scheme — each fluid case below, shortened, gives on 1 rank × 2 threads, 2 and
+/// 3 ranks × 1 thread in place and on 3 ranks × 1 thread with two lattices the digest of
+/// 1 rank × 1 thread with two lattices (both parities of the in-place step, halo exchange,
+/// periodic wrap, walls, moving walls, inlet and outlet, sponge, Guo forcing and body
+/// force, the IBM, the DEM). And f32 is really on: its digest is not the stored f64 one.
+#[test]
+fn f32_storage_gives_the_same_bits_on_any_layout_and_scheme() {
+    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/digests.txt");
+    let stored = std::fs::read_to_string(&file).unwrap();
+    let stored: std::collections::BTreeMap<&str, &str> = stored
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
+        .filter_map(|l| l.split_once(' '))
+        .collect();
+    let cases = [
+        "channel.toml",
+        "couette.toml",
+        "cylinder_sponge.toml",
+        "cylinder_schafer_turek_2d2.toml",
+        "dkt_octagons.toml",
+        "inlet_sine.toml",
+        "sedimentation_18_polygons.toml",
+        "taylor_green.toml",
+    ];
+    let mut failures = Vec::new();
+    for (name, sets) in CASES.iter().filter(|c| cases.contains(&c.0)) {
+        let mut sets = sets.to_vec();
+        sets.push("fluid.storage=\"f32\"");
+        let reference = run_tagged(name, &sets, 1, 1, "-f32");
+        if stored.get(name) == Some(&reference.as_str()) {
+            failures.push(format!("{name}: f32 gave the stored f64 digest"));
+        }
+        let mut aa = sets.clone();
+        aa.push("fluid.streaming=in_place");
+        for (s, ranks, threads) in [(&aa, 1, 2), (&aa, 2, 1), (&aa, 3, 1), (&sets, 3, 1)] {
+            let got = run_tagged(name, s, ranks, threads, "-f32");
+            if got != reference {
+                failures.push(format!(
+                    "{name}: f32 on {ranks} ranks × {threads} threads ({:?}) gave {got}, 1 × 1 {reference}",
+                    s.last()
+                ));
+            }
+        }
+    }
+    assert!(
+        failures.is_empty(),
+        "f32 storage depends on the layout:\n{}",
+        failures.join("\n")
+    );
+}

@@ -5,7 +5,8 @@
 //!
 //! The estimate is an upper bound of the large arrays, in bytes, on the rank with the most
 //! rows (rank 0, which also gathers pictures):
-//! * populations: two lattices of 9 f64 per cell of the slab and its 2 halo rows;
+//! * populations: the lattices of the streaming scheme (two, or one in place) of 9 values
+//!   per cell of the slab and its 2 halo rows, 8 B each (4 B with `fluid.storage = "f32"`);
 //! * fields: ρ, u of the guards, the physical ρ, u of a snapshot, the checkpoint's export of
 //!   the populations (9 per cell), the IBM force (2 per cell, with particles), and on rank 0
 //!   the whole lattice's speed for a PNG (when pictures are on);
@@ -18,7 +19,7 @@ use super::{Case, Derived};
 /// Bytes per rank, by kind.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct MemoryEstimate {
-    /// The two lattices of populations.
+    /// The populations (the scheme's lattices, in the storage's precision).
     pub populations: f64,
     /// Macroscopic, output and force fields.
     pub fields: f64,
@@ -55,7 +56,8 @@ pub fn estimate(case: &Case, derived: Option<&Derived>, ranks: usize) -> MemoryE
         let (nx, ny) = (d.nx as f64, d.ny as f64);
         let rows = (ny / ranks.max(1) as f64).ceil();
         let cells = nx * rows;
-        e.populations = 2.0 * 9.0 * 8.0 * nx * (rows + 2.0);
+        let per_cell = super::population_bytes(d.streaming, d.storage) as f64;
+        e.populations = per_cell * nx * (rows + 2.0);
         let per_cell = 3.0 + 3.0 + 9.0 + if particles { 2.0 } else { 0.0 };
         e.fields = per_cell * 8.0 * cells;
         if case.output.png_interval > 0.0 {

@@ -10,7 +10,7 @@ pub mod units;
 mod validate;
 
 pub use schema::*;
-pub use units::Derived;
+pub use units::{population_bytes, Derived};
 
 use std::path::Path;
 

@@ -7,7 +7,8 @@
 //! Everything is physics except what only says when to stop, where and how often to write,
 //! how to guard or how to split the work: `name`, `time.end`, `[output]`, `[checkpoint]`,
 //! `[limits]`, `[balance]` (the row split never changes a bit), `fluid.streaming` (nor does
-//! the streaming scheme). A key added to the schema
+//! the streaming scheme), `fluid.storage` (the precision of the stored populations, which a
+//! restart may change: checkpoints hold f64). A key added to the schema
 //! later counts as physics unless it is added here.
 
 use std::collections::BTreeMap;
@@ -21,6 +22,9 @@ const NOT_PHYSICS: &[&str] = &[
     // The streaming scheme gives the same bits (tests/results_digest.rs): a restart may
     // switch it.
     "fluid.streaming",
+    // The storage precision changes the bits (f32 rounding) but not the case: checkpoints
+    // hold canonical f64 populations, so a run may continue in the other precision.
+    "fluid.storage",
     "output",
     "checkpoint",
     "limits",

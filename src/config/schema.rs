@@ -15,6 +15,7 @@
 //! magic = 0.1875                 # TRT magic parameter Λ (3/16: exact Poiseuille walls)
 //! body_force = [0.0, 1.0e-4]     # m/s², acceleration acting on the fluid (e.g. −∇p/ρ)
 //! streaming = "two_lattice"      # or "in_place" (AA pattern: half the memory, same bits)
+//! storage = "f64"                # or "f32" (deviations from w_q, f64 arithmetic: half the bytes)
 //! [boundary]                     # per side: periodic | wall | moving_wall | velocity_inlet | pressure_outlet
 //! left = { type = "wall" }
 //! right = { type = "moving_wall", velocity = [0.0, 0.01] }   # m/s
@@ -300,6 +301,19 @@ pub enum StreamingKind {
     InPlace,
 }
 
+/// How the populations are stored (`fluid.storage`). Arithmetic is f64 either way.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum StorageKind {
+    /// f64 populations (72 B per cell and lattice).
+    #[default]
+    F64,
+    /// f32 deviations f_q − w_q from the rest equilibrium (36 B per cell and lattice; in
+    /// place 72 B moved per update instead of 144 B). Not the f64 bits: accuracy measured in
+    /// the README ("Single-precision storage").
+    F32,
+}
+
 /// Fluid properties.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -334,6 +348,9 @@ pub struct Fluid {
     /// Streaming scheme: "two_lattice" or "in_place" (same results to the bit).
     #[serde(default)]
     pub streaming: StreamingKind,
+    /// Population storage: "f64" or "f32" (deviations from w_q, computed in f64).
+    #[serde(default)]
+    pub storage: StorageKind,
 }
 
 fn yes() -> bool {
@@ -364,6 +381,7 @@ impl Default for Fluid {
             body_force: [0.0; 2],
             body_force_waveform: None,
             streaming: StreamingKind::default(),
+            storage: StorageKind::default(),
         }
     }
 }

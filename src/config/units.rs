@@ -5,7 +5,7 @@
 //! Then a velocity converts by Δt/h, an acceleration by Δt²/h and a pressure by
 //! Δt²/(ρ_f h²).
 
-use super::{Case, CollisionKind, ConfigError, Initial, SideSpec, StreamingKind};
+use super::{Case, CollisionKind, ConfigError, Initial, SideSpec, StorageKind, StreamingKind};
 use crate::lbm::driving::{Driving, Waveform};
 use crate::lbm::sponge::Sponge;
 use crate::lbm::{Side, Sides};
@@ -54,6 +54,8 @@ pub struct Derived {
     pub collision: CollisionKind,
     /// Streaming scheme.
     pub streaming: StreamingKind,
+    /// Population storage.
+    pub storage: StorageKind,
 }
 
 impl Derived {
@@ -242,15 +244,26 @@ impl Derived {
             mach: mach_of(u_max.0),
             reynolds: u_max.0 * d.lx.min(d.ly) / f.nu,
             cells,
-            memory_bytes: cells
-                * match f.streaming {
-                    StreamingKind::TwoLattice => 18 * 8,
-                    StreamingKind::InPlace => 9 * 8,
-                },
+            memory_bytes: cells * population_bytes(f.streaming, f.storage),
             collision: f.collision,
             streaming: f.streaming,
+            storage: f.storage,
         })
     }
+}
+
+/// Bytes of populations per cell (halo and padding excluded) for a scheme and storage:
+/// lattices × 9 × (8 for f64, 4 for f32).
+pub fn population_bytes(streaming: StreamingKind, storage: StorageKind) -> u64 {
+    let lattices = match streaming {
+        StreamingKind::TwoLattice => 2,
+        StreamingKind::InPlace => 1,
+    };
+    let bytes = match storage {
+        StorageKind::F64 => 8,
+        StorageKind::F32 => 4,
+    };
+    lattices * 9 * bytes
 }
 
 impl super::Boundary {

@@ -4,12 +4,12 @@
 
 use mpi::topology::SimpleCommunicator;
 
-use crate::config::{CollisionKind, Derived, StreamingKind};
+use crate::config::{CollisionKind, Derived, StorageKind, StreamingKind};
 use crate::lbm::driving::Driving;
 use crate::lbm::sponge::Sponge;
 use crate::lbm::{
-    self, boundary, macroscopic, Bgk, Fields, Forcing, Populations, RowSpans, Sides, SlabPlace,
-    Streaming, Trt,
+    self, boundary, macroscopic, Bgk, Fields, Forcing, Populations, Precision, RowSpans, Sides,
+    SlabPlace, Streaming, Trt,
 };
 use crate::parallel::{Decomposition, HaloExchange};
 
@@ -105,7 +105,11 @@ impl FluidSlab {
             StreamingKind::TwoLattice => Streaming::TwoLattice,
             StreamingKind::InPlace => Streaming::InPlace,
         };
-        let mut pops = Populations::with_streaming(derived.nx, decomp.ny, scheme);
+        let precision = match derived.storage {
+            StorageKind::F64 => Precision::F64,
+            StorageKind::F32 => Precision::F32,
+        };
+        let mut pops = Populations::with_storage(derived.nx, decomp.ny, scheme, precision);
         macroscopic::initialise(&mut pops, decomp.y0, |_, _| (1.0, 0.0, 0.0));
         Self {
             pops,
@@ -297,7 +301,12 @@ impl FluidSlab {
         self.pops.export_interior(&mut data);
         let row_len = lbm::lattice::Q * self.place.nx;
         let mine = crate::parallel::redistribute_rows(comm, old, new, row_len, &data);
-        let mut pops = Populations::with_streaming(self.place.nx, new.ny, self.pops.streaming());
+        let mut pops = Populations::with_storage(
+            self.place.nx,
+            new.ny,
+            self.pops.streaming(),
+            self.pops.precision(),
+        );
         pops.import_interior(&mine);
         self.pops = pops;
         self.place.y0 = new.y0;

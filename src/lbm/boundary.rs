@@ -241,8 +241,9 @@ pub fn pack_face(pops: &Populations, face: Face, buf: &mut Vec<f64>) {
         Face::Top => (pops.ny() as isize - 1, UP),
         Face::Bottom => (0, DOWN),
     };
+    // f64 values whatever the storage: for f32 an exact round trip (`storage::Slot`).
     for &q in &dirs {
-        buf.extend_from_slice(pops.post_row(q, y));
+        pops.read_post_row(q, y, buf);
     }
 }
 
@@ -256,7 +257,6 @@ pub fn unpack_halo(pops: &mut Populations, face: Face, buf: &[f64]) {
         Face::Top => (pops.ny() as isize, DOWN),
     };
     for (k, &q) in dirs.iter().enumerate() {
-        pops.post_row_mut(q, y)
-            .copy_from_slice(&buf[k * nx..(k + 1) * nx]);
+        pops.write_post_row(q, y, &buf[k * nx..(k + 1) * nx]);
     }
 }

@@ -8,7 +8,7 @@ use rayon::prelude::*;
 
 use super::lattice::{equilibrium, CX, CY, Q};
 use super::spans::RowSpans;
-use super::storage::Populations;
+use super::storage::{Populations, Slot};
 use super::stream::Forcing;
 
 /// Density and velocity (lattice units) of the interior cells, row-major `ny·nx`.
@@ -84,6 +84,18 @@ pub(crate) fn formed_cells(x0: usize, x1: usize, nx: usize) -> (usize, usize) {
 fn rows_into(
     pops: &Populations,
     forcing: Forcing<'_>,
+    out: FieldsMut<'_>,
+    first_row: usize,
+    spans: Option<&RowSpans>,
+    formed: Option<(&RowSpans, &[bool])>,
+) {
+    crate::with_slot!(pops, S => rows_into_of::<S>(pops, forcing, out, first_row, spans, formed))
+}
+
+/// [`rows_into`] for the element type `S` of the planes.
+fn rows_into_of<S: Slot>(
+    pops: &Populations,
+    forcing: Forcing<'_>,
     (rho, ux, uy): FieldsMut<'_>,
     first_row: usize,
     spans: Option<&RowSpans>,
@@ -104,7 +116,7 @@ fn rows_into(
         } => (uniform, Some((fx, fy))),
     };
     let row = |(y, ((r, ux), uy)): RowOut<'_>| {
-        let src = pops.pre_rows(y);
+        let src = pops.pre_rows::<S>(y);
         let whole = [(0, nx)];
         let pre = match formed {
             Some((pre, done)) if done.get(y).copied().unwrap_or(false) => pre.row(y),
@@ -155,8 +167,8 @@ fn rows_into(
 /// is the pre-collision f_q of cell (x, y) ([`Populations::pre_rows`]).
 #[allow(clippy::too_many_arguments)]
 #[inline]
-pub(crate) fn row_span(
-    rows: &[&[f64]; Q],
+pub(crate) fn row_span<S: Slot>(
+    rows: &[&[S]; Q],
     g: [f64; 2],
     field: Option<(&[f64], &[f64])>,
     nx: usize,
@@ -167,14 +179,14 @@ pub(crate) fn row_span(
     ux: &mut [f64],
     uy: &mut [f64],
 ) {
-    let src: [&[f64]; Q] = std::array::from_fn(|q| &rows[q][x0..x1]);
+    let src: [&[S]; Q] = std::array::from_fn(|q| &rows[q][x0..x1]);
     let (r, ux, uy) = (&mut r[x0..x1], &mut ux[x0..x1], &mut uy[x0..x1]);
     match field {
         Some((ffx, ffy)) => {
             let (a, b) = (y * nx + x0, y * nx + x1);
-            span_moments::<true>(src, g, &ffx[a..b], &ffy[a..b], r, ux, uy);
+            span_moments::<S, true>(src, g, &ffx[a..b], &ffy[a..b], r, ux, uy);
         }
-        None => span_moments::<false>(src, g, &[], &[], r, ux, uy),
+        None => span_moments::<S, false>(src, g, &[], &[], r, ux, uy),
     }
 }
 
@@ -185,8 +197,8 @@ pub(crate) fn row_span(
 /// the same bits for non-zero populations. The slices are separate arguments of equal
 /// length, not inlined, so the loop vectorises (as [`crate::lbm::stream`]'s row kernel).
 #[inline(never)]
-fn span_moments<const FIELD: bool>(
-    s: [&[f64]; Q],
+fn span_moments<S: Slot, const FIELD: bool>(
+    s: [&[S]; Q],
     g: [f64; 2],
     fx: &[f64],
     fy: &[f64],
@@ -203,9 +215,20 @@ fn span_moments<const FIELD: bool>(
         (fx, fy)
     };
     for k in 0..n {
-        let rho = s0[k] + s1[k] + s2[k] + s3[k] + s4[k] + s5[k] + s6[k] + s7[k] + s8[k];
-        let jx = s1[k] - s3[k] + s5[k] - s6[k] - s7[k] + s8[k];
-        let jy = s2[k] - s4[k] + s5[k] + s6[k] - s7[k] - s8[k];
+        let [f0, f1, f2, f3, f4, f5, f6, f7, f8] = [
+            s0[k].load(0),
+            s1[k].load(1),
+            s2[k].load(2),
+            s3[k].load(3),
+            s4[k].load(4),
+            s5[k].load(5),
+            s6[k].load(6),
+            s7[k].load(7),
+            s8[k].load(8),
+        ];
+        let rho = f0 + f1 + f2 + f3 + f4 + f5 + f6 + f7 + f8;
+        let jx = f1 - f3 + f5 - f6 - f7 + f8;
+        let jy = f2 - f4 + f5 + f6 - f7 - f8;
         let (gx, gy) = if FIELD {
             (g[0] + fx[k], g[1] + fy[k])
         } else {
@@ -221,15 +244,20 @@ fn span_moments<const FIELD: bool>(
 /// summed in a fixed order so the result does not depend on the thread count or the
 /// decomposition (see [`crate::parallel::ordered_row_sum`]).
 pub fn row_masses(pops: &Populations) -> Vec<f64> {
+    crate::with_slot!(pops, S => row_masses_of::<S>(pops))
+}
+
+/// [`row_masses`] for the element type `S` of the planes.
+fn row_masses_of<S: Slot>(pops: &Populations) -> Vec<f64> {
     let (nx, ny) = (pops.nx(), pops.ny());
     (0..ny)
         .into_par_iter()
         .map(|y| {
-            let rows: [&[f64]; Q] = std::array::from_fn(|q| pops.post_row(q, y as isize));
+            let rows: [&[S]; Q] = std::array::from_fn(|q| pops.post_row::<S>(q, y as isize));
             let mut s = 0.0;
             for x in 0..nx {
-                for row in &rows {
-                    s += row[x];
+                for (q, row) in rows.iter().enumerate() {
+                    s += row[x].load(q);
                 }
             }
             s

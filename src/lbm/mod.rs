@@ -17,7 +17,7 @@ pub use boundary::{Face, Side, Sides, SlabPlace};
 pub use collision::{Bgk, Collision, Trt};
 pub use macroscopic::Fields;
 pub use spans::RowSpans;
-pub use storage::{Populations, Streaming};
+pub use storage::{Populations, Precision, Slot, Streaming};
 pub use stream::{
     stream_collide, stream_collide_rows, stream_collide_rows_clearing, Forcing, NextMoments,
 };

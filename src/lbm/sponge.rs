@@ -29,7 +29,7 @@
 
 use super::boundary::{Side, Sides, SlabPlace};
 use super::lattice::{equilibrium, CX, CY, Q};
-use super::storage::Populations;
+use super::storage::{Populations, Slot};
 
 /// The sponge of a case, lattice units.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -197,8 +197,10 @@ impl Sponge {
             if own {
                 // The cells' own velocity from their post-collision moments.
                 let (mut r, mut jx, mut jy) = (vec![0.0; nx], vec![0.0; nx], vec![0.0; nx]);
+                let mut row = Vec::with_capacity(nx);
                 for q in 0..Q {
-                    let row = pops.post_row(q, yi);
+                    row.clear();
+                    pops.read_post_row(q, yi, &mut row);
                     for &x in &cells {
                         r[x] += row[x];
                         jx[x] += row[x] * CX[q] as f64;
@@ -225,13 +227,16 @@ impl Sponge {
         ux: &[f64],
         uy: &[f64],
     ) {
-        for q in 0..Q {
-            let row = pops.post_row_mut(q, y);
-            for &x in cells {
-                let feq = equilibrium(q, rho_t[x], ux[x], uy[x]);
-                row[x] -= sig[x] * (row[x] - feq);
+        crate::with_slot!(pops, S => {
+            for q in 0..Q {
+                let row = pops.post_row_mut::<S>(q, y);
+                for &x in cells {
+                    let feq = equilibrium(q, rho_t[x], ux[x], uy[x]);
+                    let f = row[x].load(q);
+                    row[x] = S::store(f - sig[x] * (f - feq), q);
+                }
             }
-        }
+        })
     }
 }
 

@@ -25,7 +25,146 @@
 //! [`Populations::pre_row`] and do the same arithmetic on the same values whatever the
 //! scheme: the in-place scheme gives the two-lattice scheme's bits.
 
-use super::lattice::{CX, CY, OPP, Q};
+//!
+//! **Precision** ([`Precision`], config key `fluid.storage`): the planes hold f64, or f32
+//! *deviations from the rest equilibrium*, d_q = f_q − w_q ρ₀ with ρ₀ = 1 (lattice units):
+//! f_q ≈ w_q (≈ 0.03–0.44) while the physics lives in f_q − f_q^eq(ρ₀, 0) ≈ 10⁻³–10⁻⁶,
+//! so storing f_q in f32 would keep ~4 digits of the deviation where storing d_q keeps ~7.
+//! All arithmetic stays f64: the element type's [`Slot::load`] widens (f = d + w_q) and
+//! [`Slot::store`] narrows (d = f32(f − w_q)); the kernels are generic over the element
+//! type and monomorphised, so the f64 path is the same code (and bits) as without f32.
+//! Every other user reads and writes f64 *values* (`get`, `set`, `read_post_row`,
+//! `write_post_row`, `export_interior`, `import_interior`), which for f32 are exact round
+//! trips (`store(load(d)) = d`, see [`Slot`] for f32): the halo exchange, the rebalance
+//! and a checkpoint (which holds canonical f64 values f_q^*, the same layout for either
+//! storage) move an f32 state without changing a bit.
+
+use super::lattice::{CX, CY, OPP, Q, W};
+
+/// How the populations are stored (config key `fluid.storage`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Precision {
+    /// f64 populations f_q.
+    #[default]
+    F64,
+    /// f32 deviations d_q = f_q − w_q (ρ₀ = 1), computed in f64: half the bytes per cell
+    /// (in place: 72 B moved per cell update instead of 144 B), f32 rounding of d_q
+    /// (relative 6·10⁻⁸ of the deviation) at every store.
+    F32,
+}
+
+impl Precision {
+    /// Bytes of one stored population.
+    pub fn bytes(self) -> usize {
+        match self {
+            Precision::F64 => 8,
+            Precision::F32 => 4,
+        }
+    }
+}
+
+/// The element type of the population planes: how a population f_q (f64, lattice units)
+/// is kept in one slot of direction q. Implemented by `f64` (f itself) and `f32` (the
+/// deviation d_q = f_q − w_q ρ₀, ρ₀ = 1). Kernels are generic over it, so the f64 path is
+/// the identity and compiles to the code without it.
+///
+/// For f32, `store(load(d)) == d` for every d that `store` produced (and 0): with
+/// u = ulp(w_q), if f ∈ [w/2, 2w] then f − w is exact (Sterbenz) and a multiple of u/2,
+/// its f32 rounding d too (it is exact below 2²³u and rounds to multiples of ≥ u above),
+/// so w + d is representable (it is f itself when d is an odd multiple of u/2, and when it
+/// climbs one binade d ≥ 2^⌈log₂w⌉ − w is so large its f32 grid is coarser than 2u); for
+/// f outside [w/2, 2w], |d| > w/2 and the f64 roundings (≤ 2⁻⁵²·3|d|) stay far below half
+/// an f32 ulp of d. So values may go through f64 (halo, rebalance, checkpoint) and back
+/// to the same bits (tested below on a million values).
+pub trait Slot: Copy + Send + Sync + 'static {
+    /// The precision this element type implements.
+    const PRECISION: Precision;
+    /// The population f_q kept in this slot of direction q.
+    fn load(self, q: usize) -> f64;
+    /// The slot value that keeps population `f` of direction q.
+    fn store(f: f64, q: usize) -> Self;
+    /// The planes of `data`, if they hold this element type.
+    fn planes(data: &Planes) -> Option<&[Self]>;
+    /// Mutable [`planes`](Self::planes).
+    fn planes_mut(data: &mut Planes) -> Option<&mut [Self]>;
+}
+
+impl Slot for f64 {
+    const PRECISION: Precision = Precision::F64;
+    #[inline(always)]
+    fn load(self, _q: usize) -> f64 {
+        self
+    }
+    #[inline(always)]
+    fn store(f: f64, _q: usize) -> Self {
+        f
+    }
+    fn planes(data: &Planes) -> Option<&[Self]> {
+        match data {
+            Planes::F64(v) => Some(v),
+            Planes::F32(_) => None,
+        }
+    }
+    fn planes_mut(data: &mut Planes) -> Option<&mut [Self]> {
+        match data {
+            Planes::F64(v) => Some(v),
+            Planes::F32(_) => None,
+        }
+    }
+}
+
+impl Slot for f32 {
+    const PRECISION: Precision = Precision::F32;
+    /// f_q = d_q + w_q (exact in f64 for the d that `store` makes, see [`Slot`]).
+    #[inline(always)]
+    fn load(self, q: usize) -> f64 {
+        self as f64 + W[q]
+    }
+    /// d_q = f32(f − w_q): one f64 subtraction, one rounding to f32.
+    #[inline(always)]
+    fn store(f: f64, q: usize) -> Self {
+        (f - W[q]) as f32
+    }
+    fn planes(data: &Planes) -> Option<&[Self]> {
+        match data {
+            Planes::F32(v) => Some(v),
+            Planes::F64(_) => None,
+        }
+    }
+    fn planes_mut(data: &mut Planes) -> Option<&mut [Self]> {
+        match data {
+            Planes::F32(v) => Some(v),
+            Planes::F64(_) => None,
+        }
+    }
+}
+
+/// The population planes of one slab, in the precision chosen.
+#[derive(Clone)]
+pub enum Planes {
+    /// f64 populations.
+    F64(Vec<f64>),
+    /// f32 deviations from w_q.
+    F32(Vec<f32>),
+}
+
+/// Call `$body` with `$S` the element type of `$pops`' planes (`f64` or `f32`): the one
+/// dispatch from the run-time precision to the monomorphised code.
+#[macro_export]
+macro_rules! with_slot {
+    ($pops:expr, $S:ident => $body:expr) => {
+        match $pops.precision() {
+            $crate::lbm::storage::Precision::F64 => {
+                type $S = f64;
+                $body
+            }
+            $crate::lbm::storage::Precision::F32 => {
+                type $S = f32;
+                $body
+            }
+        }
+    };
+}
 
 /// How the populations stream (config key `fluid.streaming`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -50,33 +189,51 @@ impl Streaming {
 }
 
 /// D2Q9 populations for one slab, with halo rows and columns, stored for the streaming
-/// scheme chosen.
+/// scheme and in the precision chosen.
 #[derive(Clone)]
 pub struct Populations {
     nx: usize,
     ny: usize,
     stride: usize,
     plane: usize,
-    data: Vec<f64>,
+    data: Planes,
     /// Two lattices: the current one. In place: 1 after an odd number of steps (pushed).
     cur: usize,
     scheme: Streaming,
 }
 
 impl Populations {
-    /// Allocate a two-lattice slab of `nx` × `ny` interior cells, all populations zero.
+    /// Allocate a two-lattice f64 slab of `nx` × `ny` interior cells, all populations zero.
     pub fn new(nx: usize, ny: usize) -> Self {
         Self::with_streaming(nx, ny, Streaming::TwoLattice)
     }
 
-    /// Allocate a slab of `nx` × `ny` interior cells for `scheme`, all populations zero.
+    /// Allocate an f64 slab of `nx` × `ny` interior cells for `scheme`, all populations zero.
     pub fn with_streaming(nx: usize, ny: usize, scheme: Streaming) -> Self {
+        Self::with_storage(nx, ny, scheme, Precision::F64)
+    }
+
+    /// Allocate a slab of `nx` × `ny` interior cells for `scheme` in `precision`, all slots
+    /// zero: f_q = 0 in f64, f_q = w_q (rest at ρ₀ = 1) in f32, whose slots hold deviations.
+    pub fn with_storage(nx: usize, ny: usize, scheme: Streaming, precision: Precision) -> Self {
         let stride = nx + 2;
         let n = stride * (ny + 2);
-        // Round the plane to 4 KiB (512 f64) then add 192 B: plane k starts at k·192 B mod 4 KiB.
-        let plane = n.div_ceil(512) * 512 + 24;
-        let data = vec![0.0; scheme.lattices() * Q * plane];
-        advise_huge_pages(&data);
+        // Round the plane to 4 KiB then add 192 B: plane k starts at k·192 B mod 4 KiB.
+        let per_page = 4096 / precision.bytes();
+        let plane = n.div_ceil(per_page) * per_page + 192 / precision.bytes();
+        let len = scheme.lattices() * Q * plane;
+        let data = match precision {
+            Precision::F64 => {
+                let v = vec![0.0f64; len];
+                advise_huge_pages(v.as_ptr() as usize, std::mem::size_of_val(&v[..]));
+                Planes::F64(v)
+            }
+            Precision::F32 => {
+                let v = vec![0.0f32; len];
+                advise_huge_pages(v.as_ptr() as usize, std::mem::size_of_val(&v[..]));
+                Planes::F32(v)
+            }
+        };
         Self {
             nx,
             ny,
@@ -93,14 +250,22 @@ impl Populations {
         self.scheme
     }
 
+    /// The precision of this storage.
+    pub fn precision(&self) -> Precision {
+        match self.data {
+            Planes::F64(_) => Precision::F64,
+            Planes::F32(_) => Precision::F32,
+        }
+    }
+
     /// In place: whether f_q^*(x) lives at A_q(x + c_q) (after an odd number of steps).
     pub(crate) fn pushed(&self) -> bool {
         self.scheme == Streaming::InPlace && self.cur == 1
     }
 
     /// Bytes of population storage per interior cell (halo and padding excluded).
-    pub fn bytes_per_cell(scheme: Streaming) -> usize {
-        scheme.lattices() * Q * std::mem::size_of::<f64>()
+    pub fn bytes_per_cell(scheme: Streaming, precision: Precision) -> usize {
+        scheme.lattices() * Q * precision.bytes()
     }
 
     /// Interior width (cells).
@@ -126,6 +291,18 @@ impl Populations {
     #[inline(always)]
     fn base(&self, lattice: usize, q: usize) -> usize {
         (lattice * Q + q) * self.plane
+    }
+
+    /// The planes as element type `S`; panics if they hold the other precision.
+    #[inline(always)]
+    fn slots<S: Slot>(&self) -> &[S] {
+        S::planes(&self.data).expect("population planes of another precision")
+    }
+
+    /// Mutable [`slots`](Self::slots).
+    #[inline(always)]
+    fn slots_mut<S: Slot>(&mut self) -> &mut [S] {
+        S::planes_mut(&mut self.data).expect("population planes of another precision")
     }
 
     /// Where f_q^*(x) of the current state lives: (start of its plane in `data`, offset
@@ -158,7 +335,13 @@ impl Populations {
     /// reads (see [`slot`](Self::slot)), so a use of it cannot pass unseen.
     #[inline(always)]
     pub fn get(&self, q: usize, x: isize, y: isize) -> f64 {
-        self.slot(q, x, y).map_or(f64::NAN, |i| self.data[i])
+        match self.slot(q, x, y) {
+            None => f64::NAN,
+            Some(i) => match &self.data {
+                Planes::F64(v) => v[i],
+                Planes::F32(v) => v[i].load(q),
+            },
+        }
     }
 
     /// Set the current population f_q^* at (x, y) (a slot no interior cell reads is not
@@ -166,22 +349,50 @@ impl Populations {
     #[inline(always)]
     pub fn set(&mut self, q: usize, x: isize, y: isize, v: f64) {
         if let Some(i) = self.slot(q, x, y) {
-            self.data[i] = v;
+            match &mut self.data {
+                Planes::F64(d) => d[i] = v,
+                Planes::F32(d) => d[i] = f32::store(v, q),
+            }
         }
     }
 
-    /// f_q^*(x, y) of the cells x = 0..nx of row y ∈ 0..ny (the rows next to the halo for the
-    /// halo exchange, all rows for checkpoints and sums).
-    pub fn post_row(&self, q: usize, y: isize) -> &[f64] {
+    /// The slots of f_q^*(x, y) of the cells x = 0..nx of row y ∈ 0..ny as element type
+    /// `S` (panics for the other precision): for code generic over [`Slot`], which reads
+    /// the values with [`Slot::load`].
+    pub fn post_row<S: Slot>(&self, q: usize, y: isize) -> &[S] {
         let i = self.row_slot(q, y);
-        &self.data[i..i + self.nx]
+        &self.slots::<S>()[i..i + self.nx]
     }
 
     /// Mutable [`post_row`](Self::post_row); y ∈ −1..=ny for the directions that enter the
     /// slab from halo row y (c_y = +1 for y = −1, −1 for y = ny), any direction inside.
-    pub fn post_row_mut(&mut self, q: usize, y: isize) -> &mut [f64] {
+    pub fn post_row_mut<S: Slot>(&mut self, q: usize, y: isize) -> &mut [S] {
         let (i, n) = (self.row_slot(q, y), self.nx);
-        &mut self.data[i..i + n]
+        &mut self.slots_mut::<S>()[i..i + n]
+    }
+
+    /// Append the values f_q^*(x, y) (f64, whatever the precision) of the cells x = 0..nx
+    /// of row y ∈ 0..ny to `out` (the halo exchange, checkpoints).
+    pub fn read_post_row(&self, q: usize, y: isize, out: &mut Vec<f64>) {
+        match &self.data {
+            Planes::F64(_) => out.extend_from_slice(self.post_row::<f64>(q, y)),
+            Planes::F32(_) => out.extend(self.post_row::<f32>(q, y).iter().map(|d| d.load(q))),
+        }
+    }
+
+    /// Set f_q^*(x, y) of the cells x = 0..nx of row y to `v` (f64 values; rows as for
+    /// [`post_row_mut`](Self::post_row_mut)).
+    pub fn write_post_row(&mut self, q: usize, y: isize, v: &[f64]) {
+        match &self.data {
+            Planes::F64(_) => self.post_row_mut::<f64>(q, y).copy_from_slice(v),
+            Planes::F32(_) => {
+                let row = self.post_row_mut::<f32>(q, y);
+                assert_eq!(row.len(), v.len());
+                for (d, &f) in row.iter_mut().zip(v) {
+                    *d = f32::store(f, q);
+                }
+            }
+        }
     }
 
     fn row_slot(&self, q: usize, y: isize) -> usize {
@@ -194,14 +405,16 @@ impl Populations {
         b + i as usize
     }
 
-    /// The pre-collision f_q(x, y) = f_q^*(x − c_q, y − c_y) of the cells x = 0..nx of
-    /// interior row y (after the halo fill), per direction.
-    pub fn pre_rows(&self, y: usize) -> [&[f64]; Q] {
+    /// The slots of the pre-collision f_q(x, y) = f_q^*(x − c_q, y − c_y) of the cells
+    /// x = 0..nx of interior row y (after the halo fill), per direction, as element type
+    /// `S` (read with [`Slot::load`]).
+    pub fn pre_rows<S: Slot>(&self, y: usize) -> [&[S]; Q] {
+        let data = self.slots::<S>();
         std::array::from_fn(|q| {
             let (b, s) = self.post_at(q);
             let c = self.cell(-(CX[q] as isize), y as isize - CY[q] as isize) as isize + s;
             let i = b + c as usize;
-            &self.data[i..i + self.nx]
+            &data[i..i + self.nx]
         })
     }
 
@@ -212,30 +425,32 @@ impl Populations {
     }
 
     /// Raw pointers to the 9 planes of the current (source) and the other (destination)
-    /// lattice, for the two-lattice stream–collide kernel.
-    pub(crate) fn planes_mut(&mut self) -> ([*const f64; Q], [*mut f64; Q]) {
+    /// lattice, for the two-lattice stream–collide kernel (element type `S`).
+    pub(crate) fn planes_mut<S: Slot>(&mut self) -> ([*const S; Q], [*mut S; Q]) {
         assert_eq!(self.scheme, Streaming::TwoLattice, "two-lattice planes");
         let src_l = self.cur;
         let dst_l = self.cur ^ 1;
-        let base = self.data.as_mut_ptr();
-        let mut src = [std::ptr::null::<f64>(); Q];
-        let mut dst = [std::ptr::null_mut::<f64>(); Q];
+        let plane = self.plane;
+        let base = self.slots_mut::<S>().as_mut_ptr();
+        let mut src = [std::ptr::null::<S>(); Q];
+        let mut dst = [std::ptr::null_mut::<S>(); Q];
         for q in 0..Q {
             // SAFETY: offsets are within `data` (2·Q planes of `plane` elements).
             unsafe {
-                src[q] = base.add((src_l * Q + q) * self.plane) as *const f64;
-                dst[q] = base.add((dst_l * Q + q) * self.plane);
+                src[q] = base.add((src_l * Q + q) * plane) as *const S;
+                dst[q] = base.add((dst_l * Q + q) * plane);
             }
         }
         (src, dst)
     }
 
     /// Raw pointers to the 9 planes of the one in-place lattice, for the in-place kernel.
-    pub(crate) fn planes_in_place(&mut self) -> [*mut f64; Q] {
+    pub(crate) fn planes_in_place<S: Slot>(&mut self) -> [*mut S; Q] {
         assert_eq!(self.scheme, Streaming::InPlace, "in-place planes");
-        let base = self.data.as_mut_ptr();
+        let plane = self.plane;
+        let base = self.slots_mut::<S>().as_mut_ptr();
         // SAFETY: offsets are within `data` (Q planes of `plane` elements).
-        std::array::from_fn(|q| unsafe { base.add(q * self.plane) })
+        std::array::from_fn(|q| unsafe { base.add(q * plane) })
     }
 
     /// Elements of one padded plane (`stride · (ny + 2)`).
@@ -243,27 +458,29 @@ impl Populations {
         self.stride * (self.ny + 2)
     }
 
-    /// Copy the canonical interior state f_q^*(x) (no halo) into `out`, ordered `[y][q][x]`
-    /// — the checkpoint layout: rows first (so slabs are contiguous blocks), independent of
-    /// padding and of the streaming scheme (a checkpoint restarts under either).
+    /// Copy the canonical interior state f_q^*(x) (no halo, f64 values whatever the
+    /// precision) into `out`, ordered `[y][q][x]` — the checkpoint layout: rows first (so
+    /// slabs are contiguous blocks), independent of padding, of the streaming scheme and
+    /// of the precision (a checkpoint restarts under either).
     pub fn export_interior(&self, out: &mut Vec<f64>) {
         out.clear();
         out.reserve(Q * self.nx * self.ny);
         for y in 0..self.ny as isize {
             for q in 0..Q {
-                out.extend_from_slice(self.post_row(q, y));
+                self.read_post_row(q, y, out);
             }
         }
     }
 
-    /// Inverse of [`Populations::export_interior`].
+    /// Inverse of [`Populations::export_interior`] (for f32 the exact inverse of an f32
+    /// export, see [`Slot`]).
     pub fn import_interior(&mut self, data: &[f64]) {
         assert_eq!(data.len(), Q * self.nx * self.ny);
         let nx = self.nx;
         for y in 0..self.ny as isize {
             for q in 0..Q {
                 let src = &data[(y as usize * Q + q) * nx..][..nx];
-                self.post_row_mut(q, y).copy_from_slice(src);
+                self.write_post_row(q, y, src);
             }
         }
     }
@@ -275,11 +492,10 @@ impl Populations {
 /// immersed boundary reads near each particle miss the TLB on nearly every plane.
 /// Called before the first write, so the pages are faulted in huge. A hint only: the
 /// values are the same either way.
-fn advise_huge_pages(data: &[f64]) {
+fn advise_huge_pages(start: usize, len: usize) {
     #[cfg(target_os = "linux")]
     {
         const HUGE: usize = 2 << 20;
-        let (start, len) = (data.as_ptr() as usize, std::mem::size_of_val(data));
         // The 2 MiB-aligned part of the buffer (madvise wants a page-aligned start).
         let a = start.div_ceil(HUGE) * HUGE;
         let b = (start + len) / HUGE * HUGE;
@@ -289,6 +505,67 @@ fn advise_huge_pages(data: &[f64]) {
             unsafe {
                 libc::madvise(a as *mut libc::c_void, b - a, libc::MADV_HUGEPAGE);
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The f32 deviation storage: `store(load(d)) == d` for the d that `store` makes
+    /// (values near w_q at every scale of deviation, and far from it), so f64 round trips
+    /// (halo, rebalance, checkpoint) keep the bits; and the deviation keeps ≥ 7 digits of
+    /// f − w_q.
+    #[test]
+    fn f32_deviation_round_trips_exactly() {
+        let mut seed = 0x9e3779b97f4a7c15u64;
+        let mut rnd = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for q in 0..Q {
+            let w = W[q];
+            for k in 0..1_000_000 / Q {
+                let scale = 10f64.powf(-30.0 + 32.0 * rnd());
+                let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
+                let f = match k % 3 {
+                    0 => w + sign * scale * w,
+                    1 => w * (1.0 + sign * 1e-8 * rnd()),
+                    _ => sign * scale,
+                };
+                let d = f32::store(f, q);
+                let back = f32::store(d.load(q), q);
+                assert_eq!(d.to_bits(), back.to_bits(), "q {q} f {f:e} d {d:e}");
+                if (f - w).abs() > 1e-30 && (f - w).abs() < w {
+                    let rel = ((d as f64) - (f - w)).abs() / (f - w).abs();
+                    assert!(rel <= 6.0e-8, "q {q} f {f:e}: relative error {rel:e}");
+                }
+            }
+        }
+    }
+
+    /// An f32 slab reads back what was set (to f32 precision of the deviation), through
+    /// both the value and the row accessors, for both schemes.
+    #[test]
+    fn f32_storage_values_and_rows() {
+        for scheme in [Streaming::TwoLattice, Streaming::InPlace] {
+            let mut p = Populations::with_storage(5, 4, scheme, Precision::F32);
+            assert_eq!(p.get(3, 2, 1), W[3]);
+            p.set(3, 2, 1, W[3] + 1e-4);
+            assert!((p.get(3, 2, 1) - (W[3] + 1e-4)).abs() < 1e-11);
+            let mut row = Vec::new();
+            p.read_post_row(3, 1, &mut row);
+            assert_eq!(row[2].to_bits(), p.get(3, 2, 1).to_bits());
+            let mut all = Vec::new();
+            p.export_interior(&mut all);
+            let mut r = Populations::with_storage(5, 4, scheme, Precision::F32);
+            r.import_interior(&all);
+            let mut again = Vec::new();
+            r.export_interior(&mut again);
+            assert_eq!(all, again);
         }
     }
 }

@@ -10,13 +10,17 @@
 //!
 //! In-place (AA-pattern) streaming is [`in_place`]: one lattice, the same collision and the
 //! same forcing per cell, the same bits.
+//!
+//! Both kernels are generic over the stored element type ([`Slot`]: f64, or f32 deviations
+//! from w_q, `fluid.storage`), loaded to f64 before the collision and stored after it; the
+//! arithmetic is f64 either way, and the f64 instance is the code without the parameter.
 
 use rayon::prelude::*;
 
 use super::collision::Collision;
 use super::lattice::{CX, CY, Q};
 use super::spans::RowSpans;
-use super::storage::{Populations, Streaming};
+use super::storage::{Populations, Slot, Streaming};
 
 mod in_place;
 
@@ -44,14 +48,19 @@ pub enum Forcing<'a> {
     },
 }
 
-#[derive(Clone, Copy)]
-struct Ptrs {
-    src: [*const f64; Q],
-    dst: [*mut f64; Q],
+struct Ptrs<S> {
+    src: [*const S; Q],
+    dst: [*mut S; Q],
 }
+impl<S> Clone for Ptrs<S> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<S> Copy for Ptrs<S> {}
 // SAFETY: the kernel writes disjoint rows of `dst` from different threads and only reads `src`.
-unsafe impl Send for Ptrs {}
-unsafe impl Sync for Ptrs {}
+unsafe impl<S> Send for Ptrs<S> {}
+unsafe impl<S> Sync for Ptrs<S> {}
 
 /// One stream–collide sweep over all interior cells, then swap the lattices.
 ///
@@ -193,17 +202,30 @@ fn sweep<C: Collision, const FORCED: bool>(
     rows: Option<&[usize]>,
     next: Option<&mut NextMoments<'_>>,
 ) {
-    let (nx, ny, stride) = (pops.nx(), pops.ny(), pops.stride());
-    let plane_len = pops.plane_len();
+    let ny = pops.ny();
     if let Some(r) = rows {
         assert!(r.iter().all(|&y| y < ny), "sweep rows beyond the slab");
     }
     if pops.streaming() == Streaming::InPlace {
         // The next step's ρ/u* are not formed on the way (`next` stays untouched: its
         // rows stay unmarked and the next step's pass computes them).
-        return in_place::sweep::<C, FORCED>(pops, op, g, field, rows);
+        return crate::with_slot!(pops, S => in_place::sweep::<C, S, FORCED>(pops, op, g, field, rows));
     }
-    let (src, dst) = pops.planes_mut();
+    crate::with_slot!(pops, S => sweep_two::<C, S, FORCED>(pops, op, g, field, rows, next))
+}
+
+/// The two-lattice sweep of [`sweep`], element type `S`.
+fn sweep_two<C: Collision, S: Slot, const FORCED: bool>(
+    pops: &mut Populations,
+    op: C,
+    g: [f64; 2],
+    field: FieldRef<'_>,
+    rows: Option<&[usize]>,
+    next: Option<&mut NextMoments<'_>>,
+) {
+    let (nx, ny, stride) = (pops.nx(), pops.ny(), pops.stride());
+    let plane_len = pops.plane_len();
+    let (src, dst) = pops.planes_mut::<S>();
     let p = Ptrs { src, dst };
     // Rows per task: enough work to amortise scheduling, deterministic either way.
     let min_len = (16384 / nx.max(1)).max(1);
@@ -214,11 +236,11 @@ fn sweep<C: Collision, const FORCED: bool>(
         // the padded plane; each destination row is written by exactly one task.
         let (s, mut d) = unsafe {
             let row = (y + 1) * stride + 1; // offset of (0, y)
-            let s: [&[f64]; Q] = std::array::from_fn(|q| {
+            let s: [&[S]; Q] = std::array::from_fn(|q| {
                 let off = row as isize - CY[q] as isize * stride as isize - CX[q] as isize;
                 std::slice::from_raw_parts(p.src[q].offset(off), nx)
             });
-            let d: [&mut [f64]; Q] =
+            let d: [&mut [S]; Q] =
                 std::array::from_fn(|q| std::slice::from_raw_parts_mut(p.dst[q].add(row), nx));
             (s, d)
         };
@@ -251,7 +273,7 @@ fn sweep<C: Collision, const FORCED: bool>(
                             std::slice::from_raw_parts(fp.fx.add(y * nx + a), b - a),
                             std::slice::from_raw_parts(fp.fy.add(y * nx + a), b - a),
                         );
-                        row_kernel::<C, true, true>(
+                        row_kernel::<C, S, true, true>(
                             op, g, rfx, rfy, s9, d0, d1, d2, d3, d4, d5, d6, d7, d8,
                         );
                         if fp.clear {
@@ -260,7 +282,7 @@ fn sweep<C: Collision, const FORCED: bool>(
                         }
                     }
                 }
-                _ => row_kernel::<C, FORCED, false>(
+                _ => row_kernel::<C, S, FORCED, false>(
                     op,
                     g,
                     &[],
@@ -303,8 +325,8 @@ fn sweep<C: Collision, const FORCED: bool>(
                     if k >= 2 && r[k - 1] + 1 == y && r[k - 2] + 2 == y {
                         // SAFETY: a shared view of the destination planes while no row is
                         // being written (one thread; dropped before the next row).
-                        let planes: [&[f64]; Q] = std::array::from_fn(|q| unsafe {
-                            std::slice::from_raw_parts(p.dst[q] as *const f64, plane_len)
+                        let planes: [&[S]; Q] = std::array::from_fn(|q| unsafe {
+                            std::slice::from_raw_parts(p.dst[q] as *const S, plane_len)
                         });
                         next_moments_row(&planes, stride, nx, g, near, y - 1, nm);
                     }
@@ -317,8 +339,8 @@ fn sweep<C: Collision, const FORCED: bool>(
 }
 
 /// [`NextMoments`] of interior row `y` from the destination planes, uniform force `g`.
-fn next_moments_row(
-    planes: &[&[f64]; Q],
+fn next_moments_row<S: Slot>(
+    planes: &[&[S]; Q],
     stride: usize,
     nx: usize,
     g: [f64; 2],
@@ -329,7 +351,7 @@ fn next_moments_row(
     let o = (nm.first_row + y) * nx;
     // The row of each plane that direction q pulls from: cell (x − c_x, y − c_y) of the
     // padded layout is at (y − c_y + 1)·stride + (x − c_x + 1).
-    let src: [&[f64]; Q] = std::array::from_fn(|q| {
+    let src: [&[S]; Q] = std::array::from_fn(|q| {
         let o = ((y as isize - CY[q] as isize + 1) as usize) * stride;
         let o = (o as isize + 1 - CX[q] as isize) as usize;
         &planes[q][o..o + nx]
@@ -349,16 +371,16 @@ fn next_moments_row(
 }
 
 /// The 9 pulled source rows of one destination row, one per direction.
-type Rows9<'a> = (
-    &'a [f64],
-    &'a [f64],
-    &'a [f64],
-    &'a [f64],
-    &'a [f64],
-    &'a [f64],
-    &'a [f64],
-    &'a [f64],
-    &'a [f64],
+type Rows9<'a, S> = (
+    &'a [S],
+    &'a [S],
+    &'a [S],
+    &'a [S],
+    &'a [S],
+    &'a [S],
+    &'a [S],
+    &'a [S],
+    &'a [S],
 );
 
 /// Collide one row of `n` cells whose pulled inputs are `s[q][x]`, writing `d[q][x]`.
@@ -367,21 +389,21 @@ type Rows9<'a> = (
 /// lets it vectorise the x loop); not inlined so that knowledge survives.
 #[allow(clippy::too_many_arguments)]
 #[inline(never)]
-fn row_kernel<C: Collision, const FORCED: bool, const FIELD: bool>(
+fn row_kernel<C: Collision, S: Slot, const FORCED: bool, const FIELD: bool>(
     op: C,
     g: [f64; 2],
     fx: &[f64],
     fy: &[f64],
-    (s0, s1, s2, s3, s4, s5, s6, s7, s8): Rows9<'_>,
-    d0: &mut [f64],
-    d1: &mut [f64],
-    d2: &mut [f64],
-    d3: &mut [f64],
-    d4: &mut [f64],
-    d5: &mut [f64],
-    d6: &mut [f64],
-    d7: &mut [f64],
-    d8: &mut [f64],
+    (s0, s1, s2, s3, s4, s5, s6, s7, s8): Rows9<'_, S>,
+    d0: &mut [S],
+    d1: &mut [S],
+    d2: &mut [S],
+    d3: &mut [S],
+    d4: &mut [S],
+    d5: &mut [S],
+    d6: &mut [S],
+    d7: &mut [S],
+    d8: &mut [S],
 ) {
     let n = d0.len();
     let (s0, s1, s2, s3, s4) = (&s0[..n], &s1[..n], &s2[..n], &s3[..n], &s4[..n]);
@@ -395,7 +417,15 @@ fn row_kernel<C: Collision, const FORCED: bool, const FIELD: bool>(
     };
     for x in 0..n {
         let f = [
-            s0[x], s1[x], s2[x], s3[x], s4[x], s5[x], s6[x], s7[x], s8[x],
+            s0[x].load(0),
+            s1[x].load(1),
+            s2[x].load(2),
+            s3[x].load(3),
+            s4[x].load(4),
+            s5[x].load(5),
+            s6[x].load(6),
+            s7[x].load(7),
+            s8[x].load(8),
         ];
         let (gx, gy) = if FIELD {
             (g[0] + fx[x], g[1] + fy[x])
@@ -403,15 +433,15 @@ fn row_kernel<C: Collision, const FORCED: bool, const FIELD: bool>(
             (g[0], g[1])
         };
         let o = op.collide::<FORCED>(f, gx, gy);
-        d0[x] = o[0];
-        d1[x] = o[1];
-        d2[x] = o[2];
-        d3[x] = o[3];
-        d4[x] = o[4];
-        d5[x] = o[5];
-        d6[x] = o[6];
-        d7[x] = o[7];
-        d8[x] = o[8];
+        d0[x] = S::store(o[0], 0);
+        d1[x] = S::store(o[1], 1);
+        d2[x] = S::store(o[2], 2);
+        d3[x] = S::store(o[3], 3);
+        d4[x] = S::store(o[4], 4);
+        d5[x] = S::store(o[5], 5);
+        d6[x] = S::store(o[6], 6);
+        d7[x] = S::store(o[7], 7);
+        d8[x] = S::store(o[8], 8);
     }
 }
 
@@ -422,7 +452,12 @@ mod tests {
 
     /// A lattice in a non-trivial state (every cell and halo cell its own equilibrium).
     fn lattice(nx: usize, ny: usize) -> Populations {
-        let mut p = Populations::new(nx, ny);
+        lattice_in(nx, ny, crate::lbm::Precision::F64)
+    }
+
+    /// [`lattice`] stored in `precision`.
+    fn lattice_in(nx: usize, ny: usize, precision: crate::lbm::Precision) -> Populations {
+        let mut p = Populations::with_storage(nx, ny, Streaming::TwoLattice, precision);
         macroscopic::initialise(&mut p, 0, |x, y| {
             (
                 1.0 + 0.01 * (x * 0.7 + y).sin(),
@@ -496,7 +531,9 @@ mod tests {
             for q in 0..Q {
                 let bits = |p: &Populations| -> Vec<u64> {
                     (0..ny)
-                        .flat_map(|y| p.post_row(q, y as isize).iter().map(|v| v.to_bits()))
+                        .flat_map(|y| {
+                            p.post_row::<f64>(q, y as isize).iter().map(|v| v.to_bits())
+                        })
                         .collect()
                 };
                 let (mut w, mut g2) = (want.clone(), got.clone());
@@ -513,9 +550,16 @@ mod tests {
 
     /// The next step's ρ/u* formed by the sweep ([`NextMoments`]) are the bits the next
     /// step's pass computes, and that pass, told what was formed, fills in the rest (the
-    /// rows whose neighbours were not swept in the same call, the edge columns).
+    /// rows whose neighbours were not swept in the same call, the edge columns); in f64
+    /// and with f32 storage.
     #[test]
     fn moments_formed_by_the_sweep_match_the_next_steps_pass() {
+        for precision in [crate::lbm::Precision::F64, crate::lbm::Precision::F32] {
+            moments_formed_match(precision);
+        }
+    }
+
+    fn moments_formed_match(precision: crate::lbm::Precision) {
         let (nx, ny, first) = (13, 9, 2);
         let op = Trt::new(0.8, 0.25);
         let g = [1e-6, -2e-6];
@@ -528,7 +572,7 @@ mod tests {
         let nan = || vec![f64::NAN; n];
         let (mut r, mut u, mut v) = (nan(), nan(), nan());
         let mut done = vec![false; ny];
-        let mut pops = lattice(nx, ny);
+        let mut pops = lattice_in(nx, ny, precision);
         let (mut fx, mut fy) = (vec![0.0; nx * ny], vec![0.0; nx * ny]);
         fx[3 * nx + 4] = 1e-4;
         // Rows 0..=5 in one call, then 6..=8 in another: rows 1..=4 and 7 are formed (on

@@ -13,7 +13,7 @@
 //! Either way plane p is read and written at x + c_p (local) or at x (pushed): the same
 //! slot, so no cell touches another's slots, rows may be swept in any order and grouping,
 //! on any threads. Memory traffic per cell update: 9 loads and 9 stores of the same lines
-//! = 144 B in f64 (no write-allocate). The collision is the two-lattice kernel's
+//! = 144 B in f64 (no write-allocate), 72 B with f32 storage (`fluid.storage`). The collision is the two-lattice kernel's
 //! ([`Collision::collide`]) on the same inputs: the same bits.
 
 use rayon::prelude::*;
@@ -21,18 +21,23 @@ use rayon::prelude::*;
 use super::FieldRef;
 use crate::lbm::collision::Collision;
 use crate::lbm::lattice::{CX, CY, Q};
-use crate::lbm::storage::Populations;
+use crate::lbm::storage::{Populations, Slot};
 
-#[derive(Clone, Copy)]
-struct Planes([*mut f64; Q]);
+struct Planes<S>([*mut S; Q]);
+impl<S> Clone for Planes<S> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<S> Copy for Planes<S> {}
 // SAFETY: the tasks of a sweep touch disjoint slots (see the module documentation): row y
 // of the sweep reads and writes row y + c_y(p) of plane p (local) or row y (pushed) only.
-unsafe impl Send for Planes {}
-unsafe impl Sync for Planes {}
+unsafe impl<S> Send for Planes<S> {}
+unsafe impl<S> Sync for Planes<S> {}
 
 /// The in-place sweep of `rows` (all with `None`); `FORCED`: the uniform force `g` is
 /// non-zero. The caller ([`super::sweep`]) checked the rows and the field.
-pub(super) fn sweep<C: Collision, const FORCED: bool>(
+pub(super) fn sweep<C: Collision, S: Slot, const FORCED: bool>(
     pops: &mut Populations,
     op: C,
     g: [f64; 2],
@@ -41,14 +46,14 @@ pub(super) fn sweep<C: Collision, const FORCED: bool>(
 ) {
     let (nx, ny, stride) = (pops.nx(), pops.ny(), pops.stride() as isize);
     let pushed = pops.pushed();
-    let planes = Planes(pops.planes_in_place());
+    let planes = Planes(pops.planes_in_place::<S>());
     let min_len = (16384 / nx.max(1)).max(1);
     let whole = [(0, nx)];
     let row = move |y: usize| {
         let planes = planes;
         // SAFETY: for interior row y the slots x + c_p (x ∈ 0..nx) lie in the padded plane
         // (rows −1..=ny, columns −1..=nx); this task alone touches them (module doc).
-        let mut a: [&mut [f64]; Q] = std::array::from_fn(|p| unsafe {
+        let mut a: [&mut [S]; Q] = std::array::from_fn(|p| unsafe {
             let (dx, dy) = match pushed {
                 true => (0, 0),
                 false => (CX[p] as isize, CY[p] as isize),
@@ -74,10 +79,10 @@ pub(super) fn sweep<C: Collision, const FORCED: bool>(
                             std::slice::from_raw_parts(fp.fy.add(y * nx + lo), hi - lo),
                         );
                         match pushed {
-                            true => row_kernel::<C, true, true, true>(
+                            true => row_kernel::<C, S, true, true, true>(
                                 op, g, rfx, rfy, a0, a1, a2, a3, a4, a5, a6, a7, a8,
                             ),
-                            false => row_kernel::<C, true, true, false>(
+                            false => row_kernel::<C, S, true, true, false>(
                                 op, g, rfx, rfy, a0, a1, a2, a3, a4, a5, a6, a7, a8,
                             ),
                         }
@@ -90,7 +95,7 @@ pub(super) fn sweep<C: Collision, const FORCED: bool>(
                     }
                 }
                 _ => match pushed {
-                    true => row_kernel::<C, FORCED, false, true>(
+                    true => row_kernel::<C, S, FORCED, false, true>(
                         op,
                         g,
                         &[],
@@ -105,7 +110,7 @@ pub(super) fn sweep<C: Collision, const FORCED: bool>(
                         a7,
                         a8,
                     ),
-                    false => row_kernel::<C, FORCED, false, false>(
+                    false => row_kernel::<C, S, FORCED, false, false>(
                         op,
                         g,
                         &[],
@@ -152,20 +157,26 @@ pub(super) fn sweep<C: Collision, const FORCED: bool>(
 /// (which lets it vectorise the x loop); not inlined so that knowledge survives.
 #[allow(clippy::too_many_arguments)]
 #[inline(never)]
-fn row_kernel<C: Collision, const FORCED: bool, const FIELD: bool, const PUSHED: bool>(
+fn row_kernel<
+    C: Collision,
+    S: Slot,
+    const FORCED: bool,
+    const FIELD: bool,
+    const PUSHED: bool,
+>(
     op: C,
     g: [f64; 2],
     fx: &[f64],
     fy: &[f64],
-    a0: &mut [f64],
-    a1: &mut [f64],
-    a2: &mut [f64],
-    a3: &mut [f64],
-    a4: &mut [f64],
-    a5: &mut [f64],
-    a6: &mut [f64],
-    a7: &mut [f64],
-    a8: &mut [f64],
+    a0: &mut [S],
+    a1: &mut [S],
+    a2: &mut [S],
+    a3: &mut [S],
+    a4: &mut [S],
+    a5: &mut [S],
+    a6: &mut [S],
+    a7: &mut [S],
+    a8: &mut [S],
 ) {
     let n = a0.len();
     let (a1, a2, a3, a4) = (&mut a1[..n], &mut a2[..n], &mut a3[..n], &mut a4[..n]);
@@ -177,13 +188,30 @@ fn row_kernel<C: Collision, const FORCED: bool, const FIELD: bool, const PUSHED:
     };
     for x in 0..n {
         // Opposites: 1↔3, 2↔4, 5↔7, 6↔8 (lattice::OPP).
+        // f_q is loaded with its own direction's w_q (opposites have equal weights).
         let f = if PUSHED {
             [
-                a0[x], a1[x], a2[x], a3[x], a4[x], a5[x], a6[x], a7[x], a8[x],
+                a0[x].load(0),
+                a1[x].load(1),
+                a2[x].load(2),
+                a3[x].load(3),
+                a4[x].load(4),
+                a5[x].load(5),
+                a6[x].load(6),
+                a7[x].load(7),
+                a8[x].load(8),
             ]
         } else {
             [
-                a0[x], a3[x], a4[x], a1[x], a2[x], a7[x], a8[x], a5[x], a6[x],
+                a0[x].load(0),
+                a3[x].load(1),
+                a4[x].load(2),
+                a1[x].load(3),
+                a2[x].load(4),
+                a7[x].load(5),
+                a8[x].load(6),
+                a5[x].load(7),
+                a6[x].load(8),
             ]
         };
         let (gx, gy) = if FIELD {
@@ -192,32 +220,32 @@ fn row_kernel<C: Collision, const FORCED: bool, const FIELD: bool, const PUSHED:
             (g[0], g[1])
         };
         let o = op.collide::<FORCED>(f, gx, gy);
-        a0[x] = o[0];
+        a0[x] = S::store(o[0], 0);
         if PUSHED {
-            a3[x] = o[1];
-            a4[x] = o[2];
-            a1[x] = o[3];
-            a2[x] = o[4];
-            a7[x] = o[5];
-            a8[x] = o[6];
-            a5[x] = o[7];
-            a6[x] = o[8];
+            a3[x] = S::store(o[1], 1);
+            a4[x] = S::store(o[2], 2);
+            a1[x] = S::store(o[3], 3);
+            a2[x] = S::store(o[4], 4);
+            a7[x] = S::store(o[5], 5);
+            a8[x] = S::store(o[6], 6);
+            a5[x] = S::store(o[7], 7);
+            a6[x] = S::store(o[8], 8);
         } else {
-            a1[x] = o[1];
-            a2[x] = o[2];
-            a3[x] = o[3];
-            a4[x] = o[4];
-            a5[x] = o[5];
-            a6[x] = o[6];
-            a7[x] = o[7];
-            a8[x] = o[8];
+            a1[x] = S::store(o[1], 1);
+            a2[x] = S::store(o[2], 2);
+            a3[x] = S::store(o[3], 3);
+            a4[x] = S::store(o[4], 4);
+            a5[x] = S::store(o[5], 5);
+            a6[x] = S::store(o[6], 6);
+            a7[x] = S::store(o[7], 7);
+            a8[x] = S::store(o[8], 8);
         }
     }
 }
 
 #[cfg(test)]
 mod tests {
-    use crate::lbm::storage::{Populations, Streaming};
+    use crate::lbm::storage::{Populations, Precision, Streaming};
     use crate::lbm::{boundary, macroscopic, Fields, Forcing, RowSpans, Side, Sides, SlabPlace};
     use crate::lbm::{stream_collide_rows, stream_collide_rows_clearing, Trt};
 
@@ -225,9 +253,15 @@ mod tests {
     /// wall and a wall (the halo filled by the same rules through the scheme's map), the
     /// IBM's clearing sweep over spans plus a uniform force, rows swept in reverse order
     /// in place: after every step the canonical state and the macroscopic fields are the
-    /// two-lattice bits.
+    /// two-lattice bits — in f64 and with f32 storage.
     #[test]
     fn in_place_steps_of_both_parities_give_the_two_lattice_bits() {
+        for precision in [Precision::F64, Precision::F32] {
+            in_place_matches_two_lattices(precision);
+        }
+    }
+
+    fn in_place_matches_two_lattices(precision: Precision) {
         let (nx, ny) = (11, 7);
         let op = Trt::new(0.8, 0.25);
         let g = [1e-6, -2e-6];
@@ -252,8 +286,8 @@ mod tests {
         near.add_box(1, 4, 2, 6);
         near.finish(ny);
         let init = |x: f64, y: f64| (1.0 + 0.01 * (x * 0.7 + y).sin(), 0.02, 0.01 * x.cos());
-        let mut two = Populations::new(nx, ny);
-        let mut aa = Populations::with_streaming(nx, ny, Streaming::InPlace);
+        let mut two = Populations::with_storage(nx, ny, Streaming::TwoLattice, precision);
+        let mut aa = Populations::with_storage(nx, ny, Streaming::InPlace, precision);
         macroscopic::initialise(&mut two, 0, init);
         macroscopic::initialise(&mut aa, 0, init);
         let bits = |p: &Populations| -> Vec<u64> {
@@ -305,7 +339,11 @@ mod tests {
             );
             two.swap();
             aa.swap();
-            assert_eq!(bits(&two), bits(&aa), "populations after step {step}");
+            assert_eq!(
+                bits(&two),
+                bits(&aa),
+                "{precision:?} populations after step {step}"
+            );
             assert!(cx.iter().chain(&cy).all(|v| *v == 0.0), "field cleared");
         }
     }
