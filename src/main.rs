@@ -87,7 +87,8 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
-    /// Time the pure fluid kernel (periodic, BGK, f64); with --case, time a case with and
+    /// Time the pure fluid kernel (periodic, BGK; f64 storage unless --set
+    /// fluid.storage=\"f32\"); with --case, time a case with and
     /// without its particles on the same lattice (IBM + DEM overhead), with the wall time
     /// per stage of the step on every rank.
     Bench {
@@ -96,7 +97,7 @@ enum Cmd {
         #[arg(long, value_name = "CASE")]
         case: Option<PathBuf>,
         /// Override a key of --case, or of the fluid kernel's case without it (e.g.
-        /// `fluid.streaming=in_place`; repeatable).
+        /// `fluid.streaming=in_place`, `fluid.storage=\"f32\"`; repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
         /// With --case: the coupled runs continue from this checkpoint of the case (e.g. a
