@@ -89,6 +89,9 @@ fn h_must_divide_the_domain() {
 fn wrong_types_and_unknown_variants_are_named() {
     assert_rejected(&["fluid.tau=\"fast\""], "fluid.tau");
     assert_rejected(&["fluid.collision=\"mrt7\""], "fluid.collision");
+    // Issue #21: the storage precision is f64 or f32, nothing else.
+    assert_rejected(&["fluid.storage=\"f16\""], "fluid.storage");
+    assert_rejected(&["fluid.storage=32"], "fluid.storage");
     assert_rejected(&["boundary.left={ type = \"slippery\" }"], "boundary.left");
     assert_rejected(
         &["boundary.left={ type = \"moving_wall\" }"],
@@ -193,6 +196,35 @@ fn blow_up_in_place_stops_at_the_same_step_and_cell_as_two_lattices() {
         two.starts_with("step ") && two.contains("at cell ("),
         "{two}"
     );
+    assert_eq!(two, aa);
+}
+
+/// Issue #21: with `fluid.storage = "f32"` the Mach/NaN guard fires too, naming the step
+/// and the cell, at the same step and cell for both streaming schemes (f32 bits do not
+/// depend on the scheme); not necessarily f64's step (f32 rounding is not f64's).
+#[test]
+fn blow_up_with_f32_storage_is_caught_and_named_for_both_schemes() {
+    let at = |tag: &str, scheme: &'static str| {
+        let sets = [
+            "fluid.body_force=[0.0, 50.0]",
+            "time.end=1.0",
+            "output.interval=0.01",
+            "limits.check_every=10",
+            "fluid.storage=\"f32\"",
+            scheme,
+        ];
+        let (o, _) = run_case_text(tag, GOOD, &sets, 1);
+        assert!(!o.status.success());
+        let err = String::from_utf8_lossy(&o.stderr).to_string();
+        assert!(!err.contains("panicked"), "{err}");
+        assert!(err.contains("Mach") || err.contains("NaN"), "{err}");
+        let a = err.find("step ").expect("step named");
+        let c = err.find("at cell (").expect("cell named");
+        let b = c + err[c..].find(')').expect("cell coordinates");
+        err[a..=b].to_string()
+    };
+    let two = at("blowup-f32-two", "fluid.streaming=two_lattice");
+    let aa = at("blowup-f32-aa", "fluid.streaming=in_place");
     assert_eq!(two, aa);
 }
 

@@ -222,3 +222,54 @@ fn mass_is_conserved_to_1e_12_over_10k_steps_with_walls_and_periodic_sides() {
         s.mass_drift
     );
 }
+
+/// Issue #21, `fluid.storage = "f32"`: the Poiseuille error stays within 2× of f64's at
+/// the case's resolution (32 cells) where the discretisation dominates (BGK: measured
+/// 7.13e-4 against 6.95e-4, both schemes the same bits). With TRT and Λ = 3/16 the f64
+/// lattice solution is exact to round-off (2.4e-12) and f32 storage leaves its own
+/// round-off floor instead, measured 2.1e-5 (the per-step change of the forced
+/// populations, ~3e-6, is stored to 6e-8 of deviations ~4e-3): bounded here by 1e-4.
+#[test]
+fn poiseuille_with_f32_storage_is_within_2x_of_f64_and_at_its_round_off_floor() {
+    let exact = |s: &Snapshot| poiseuille(s.nx, 1e-4, 1e-3, 1e-6);
+    let err = |tag: &str, sets: &[&str]| {
+        let dir = run(tag, "poiseuille.toml", sets);
+        let s = read_fields(&dir, last_step(&dir));
+        rel_l2(&uy_profile(&s), &exact(&s))
+    };
+    let bgk = "fluid.collision=\"bgk\"";
+    let f32 = "fluid.storage=\"f32\"";
+    let (e64, e32) = (err("pois-bgk-f64", &[bgk]), err("pois-bgk-f32", &[bgk, f32]));
+    assert!(
+        e32 < 2.0 * e64 && e32 > 0.5 * e64,
+        "BGK Poiseuille: f32 {e32:e}, f64 {e64:e}"
+    );
+    let e = err("pois-trt-f32", &[f32, "fluid.streaming=in_place"]);
+    assert!(e < 1e-4, "TRT Poiseuille with f32 storage: {e:e}");
+}
+
+/// Issue #21: the Taylor–Green vortex at the case's 32 × 32 cells with f32 storage, in
+/// place, has the f64 run's error within 2× (measured 0.0085213 against 0.0085213:
+/// f32 round-off is far below the discretisation error here; at 16 and 64 cells the same).
+#[test]
+fn taylor_green_with_f32_storage_is_within_2x_of_f64() {
+    let (nu, u0, h) = (1e-6, 1e-3, 1e-4);
+    let err = |tag: &str, sets: &[&str]| {
+        let mut all = vec!["output.interval=0.0", "time.end=0.5"];
+        all.extend_from_slice(sets);
+        let dir = run(tag, "taylor_green.toml", &all);
+        let step = last_step(&dir);
+        let s = read_fields(&dir, step);
+        let dt = 0.3 * h * h / (3.0 * nu);
+        tgv_error(&s, h, u0, nu, step as f64 * dt).0
+    };
+    let e64 = err("tgv-f64", &[]);
+    let e32 = err(
+        "tgv-f32",
+        &["fluid.storage=\"f32\"", "fluid.streaming=in_place"],
+    );
+    assert!(
+        e32 < 2.0 * e64 && e32 > 0.5 * e64,
+        "TGV: f32 {e32:e}, f64 {e64:e}"
+    );
+}

@@ -92,6 +92,63 @@ fn restart_across_streaming_schemes_and_rank_counts_is_bit_identical() {
     }
 }
 
+/// Issue #21, `fluid.storage = "f32"`: a checkpoint holds canonical f64 values, which the
+/// f32 storage reads back to the same bits, so an f32 run checkpointed in place after an
+/// odd number of steps on 2 ranks continues with two lattices on 3 ranks bit-identical to
+/// an uninterrupted f32 run on 1 rank, and (1 rank → 2 ranks in place) the other way round.
+#[test]
+fn f32_restart_across_schemes_and_rank_counts_is_bit_identical() {
+    let f32 = "fluid.storage=\"f32\"";
+    let full = scratch("rs-f32-full");
+    run_mpi(1, &channel_args(full.to_str().unwrap(), 2000, &["--set", f32]));
+    let in_place = "fluid.streaming=in_place";
+    let two = "fluid.streaming=two_lattice";
+    for (first, a, second, b) in [(2usize, in_place, 3usize, two), (1, two, 2, in_place)] {
+        let d = scratch(&format!("rs-f32-{first}-{second}"));
+        let ds = d.to_str().unwrap();
+        run_mpi(first, &channel_args(ds, 999, &["--set", a, "--set", f32]));
+        run_mpi(
+            second,
+            &channel_args(ds, 2000, &["--set", b, "--set", f32, "--restart", "latest"]),
+        );
+        assert_same_fields(&full, &d, 2000);
+    }
+}
+
+/// Issue #21: a restart may change the storage (`fluid.storage` is no physics key). An f32
+/// checkpoint continued in f64 is an f64 run from that state: on 1 and on 3 ranks the same
+/// bits, within f32 round-off (below 10⁻⁴ of the top speed) of an uninterrupted f64 run; an f64
+/// checkpoint continued in f32 likewise.
+#[test]
+fn restart_switching_between_f32_and_f64_storage() {
+    let full = scratch("rs-prec-full");
+    run_mpi(1, &channel_args(full.to_str().unwrap(), 2000, &[]));
+    let f32 = "fluid.storage=\"f32\"";
+    let f64 = "fluid.storage=\"f64\"";
+    for (from, to) in [(f32, f64), (f64, f32)] {
+        let mut got = Vec::new();
+        for ranks in [1usize, 3] {
+            let d = scratch(&format!("rs-prec-{}-{ranks}", &from[15..18]));
+            let ds = d.to_str().unwrap();
+            run_mpi(2, &channel_args(ds, 999, &["--set", from]));
+            run_mpi(
+                ranks,
+                &channel_args(ds, 2000, &["--set", to, "--restart", "latest"]),
+            );
+            got.push(d);
+        }
+        assert_same_fields(&got[0], &got[1], 2000);
+        let (a, b) = (read_fields(&full, 2000), read_fields(&got[0], 2000));
+        let umax = b.u.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let diff = a.u.iter().zip(&b.u).fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+        eprintln!("{from} → {to}: max |Δu| {diff:e} of max |u| {umax:e}");
+        assert!(
+            umax > 0.0 && diff > 0.0 && diff < 1e-4 * umax,
+            "{from} → {to}: |Δu| {diff:e} of {umax:e}"
+        );
+    }
+}
+
 #[test]
 fn restart_with_a_different_lattice_is_refused_with_the_reason() {
     let d = scratch("rs-lattice");
