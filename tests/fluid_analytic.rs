@@ -239,7 +239,10 @@ fn poiseuille_with_f32_storage_is_within_2x_of_f64_and_at_its_round_off_floor() 
     };
     let bgk = "fluid.collision=\"bgk\"";
     let f32 = "fluid.storage=\"f32\"";
-    let (e64, e32) = (err("pois-bgk-f64", &[bgk]), err("pois-bgk-f32", &[bgk, f32]));
+    let (e64, e32) = (
+        err("pois-bgk-f64", &[bgk]),
+        err("pois-bgk-f32", &[bgk, f32]),
+    );
     assert!(
         e32 < 2.0 * e64 && e32 > 0.5 * e64,
         "BGK Poiseuille: f32 {e32:e}, f64 {e64:e}"

@@ -100,7 +100,10 @@ fn restart_across_streaming_schemes_and_rank_counts_is_bit_identical() {
 fn f32_restart_across_schemes_and_rank_counts_is_bit_identical() {
     let f32 = "fluid.storage=\"f32\"";
     let full = scratch("rs-f32-full");
-    run_mpi(1, &channel_args(full.to_str().unwrap(), 2000, &["--set", f32]));
+    run_mpi(
+        1,
+        &channel_args(full.to_str().unwrap(), 2000, &["--set", f32]),
+    );
     let in_place = "fluid.streaming=in_place";
     let two = "fluid.streaming=two_lattice";
     for (first, a, second, b) in [(2usize, in_place, 3usize, two), (1, two, 2, in_place)] {
@@ -117,8 +120,9 @@ fn f32_restart_across_schemes_and_rank_counts_is_bit_identical() {
 
 /// Issue #21: a restart may change the storage (`fluid.storage` is no physics key). An f32
 /// checkpoint continued in f64 is an f64 run from that state: on 1 and on 3 ranks the same
-/// bits, within f32 round-off (below 10⁻⁴ of the top speed) of an uninterrupted f64 run; an f64
-/// checkpoint continued in f32 likewise.
+/// bits, within f32 round-off of an uninterrupted f64 run; an f64 checkpoint continued in
+/// f32 likewise. Bound: 10⁻⁶ of the top speed (measured 1.4e-8 for f32 → f64, 7.9e-8 for
+/// f64 → f32).
 #[test]
 fn restart_switching_between_f32_and_f64_storage() {
     let full = scratch("rs-prec-full");
@@ -140,10 +144,13 @@ fn restart_switching_between_f32_and_f64_storage() {
         assert_same_fields(&got[0], &got[1], 2000);
         let (a, b) = (read_fields(&full, 2000), read_fields(&got[0], 2000));
         let umax = b.u.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let diff = a.u.iter().zip(&b.u).fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+        let diff =
+            a.u.iter()
+                .zip(&b.u)
+                .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
         eprintln!("{from} → {to}: max |Δu| {diff:e} of max |u| {umax:e}");
         assert!(
-            umax > 0.0 && diff > 0.0 && diff < 1e-4 * umax,
+            umax > 0.0 && diff > 0.0 && diff < 1e-6 * umax,
             "{from} → {to}: |Δu| {diff:e} of {umax:e}"
         );
     }

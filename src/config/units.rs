@@ -47,7 +47,8 @@ pub struct Derived {
     pub reynolds: f64,
     /// Number of cells.
     pub cells: u64,
-    /// Memory of the populations (both lattices with two-lattice streaming, one in place),
+    /// Memory of the populations (both lattices with two-lattice streaming, one in place;
+    /// 8 B per value, 4 B with `fluid.storage = "f32"`),
     /// all ranks (bytes).
     pub memory_bytes: u64,
     /// Collision operator.

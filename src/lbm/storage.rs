@@ -38,6 +38,13 @@
 //! trips (`store(load(d)) = d`, see [`Slot`] for f32): the halo exchange, the rebalance
 //! and a checkpoint (which holds canonical f64 values f_q^*, the same layout for either
 //! storage) move an f32 state without changing a bit.
+//!
+//! f32 accuracy, measured against f64 (README, "Single-precision storage"): Schäfer–Turek
+//! 2D-1 c_D −2·10⁻⁸ relative, the single disk's settling Re 4·10⁻⁹, DKT kissing and
+//! tumbling times 5·10⁻⁹ and 3·10⁻⁷, Taylor–Green and BGK Poiseuille errors within 1.03×
+//! of f64's; TRT Poiseuille, exact to round-off in f64 (2·10⁻¹²), has an f32 floor of
+//! 2·10⁻⁵. f32 halves the memory (in place 37.6 B per cell peak RSS at 4000²) but not the
+//! time: the f64 kernel is compute-bound and the conversions make it 0.64× as fast here.
 
 use super::lattice::{CX, CY, OPP, Q, W};
 
@@ -526,8 +533,7 @@ mod tests {
             seed ^= seed << 17;
             (seed >> 11) as f64 / (1u64 << 53) as f64
         };
-        for q in 0..Q {
-            let w = W[q];
+        for (q, &w) in W.iter().enumerate() {
             for k in 0..1_000_000 / Q {
                 let scale = 10f64.powf(-30.0 + 32.0 * rnd());
                 let sign = if k % 2 == 0 { 1.0 } else { -1.0 };

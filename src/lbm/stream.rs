@@ -531,9 +531,7 @@ mod tests {
             for q in 0..Q {
                 let bits = |p: &Populations| -> Vec<u64> {
                     (0..ny)
-                        .flat_map(|y| {
-                            p.post_row::<f64>(q, y as isize).iter().map(|v| v.to_bits())
-                        })
+                        .flat_map(|y| p.post_row::<f64>(q, y as isize).iter().map(|v| v.to_bits()))
                         .collect()
                 };
                 let (mut w, mut g2) = (want.clone(), got.clone());

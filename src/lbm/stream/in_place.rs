@@ -157,13 +157,7 @@ pub(super) fn sweep<C: Collision, S: Slot, const FORCED: bool>(
 /// (which lets it vectorise the x loop); not inlined so that knowledge survives.
 #[allow(clippy::too_many_arguments)]
 #[inline(never)]
-fn row_kernel<
-    C: Collision,
-    S: Slot,
-    const FORCED: bool,
-    const FIELD: bool,
-    const PUSHED: bool,
->(
+fn row_kernel<C: Collision, S: Slot, const FORCED: bool, const FIELD: bool, const PUSHED: bool>(
     op: C,
     g: [f64; 2],
     fx: &[f64],
