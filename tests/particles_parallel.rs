@@ -219,6 +219,27 @@ fn rows_re_split_every_few_steps_as_particles_fall_stay_bit_identical() {
     assert_eq!(s.row_starts[3], 60);
 }
 
+/// Issue #21: the same with `fluid.storage = "f32"`, in place: each re-split moves the f32
+/// populations between ranks through their f64 values, an exact round trip for the
+/// deviation storage, so 3 ranks re-split every 10 steps give the 1-rank f32 bits.
+#[test]
+fn rows_re_split_with_f32_storage_stay_bit_identical() {
+    let dir = scratch("resplit-f32-case");
+    let case = dir.join("case.toml");
+    std::fs::write(&case, TWO_PARTICLES).unwrap();
+    let sets = [
+        "time.end=0.2",
+        "output.interval=0.2",
+        "balance.every=10",
+        "fluid.storage=\"f32\"",
+        "fluid.streaming=in_place",
+    ];
+    let one = run("resplit-f32", &case, &sets, 1);
+    let (other, s) = run_particle_case("resplit-f32", &case, &sets, 3);
+    assert_same("re-split f32", &one, &other, 3);
+    assert!(s.row_resplits >= 3, "only {} re-splits", s.row_resplits);
+}
+
 #[test]
 fn slabs_thinner_than_particles_crossing_several_faces_are_bit_identical() {
     // TWO_PARTICLES: 30 × 60 cells, a 16-gon of 12 cells and a star of 14 cells falling and
