@@ -38,8 +38,9 @@ pub fn cmd_bench(
     let d = Derived::new(&case)?;
     if world.rank() == 0 {
         println!(
-            "streaming {}: {:.1} MiB of populations ({} B per cell)",
+            "streaming {}, storage {}: {:.1} MiB of populations ({} B per cell)",
             toml_name(&d.streaming),
+            toml_name(&d.storage),
             d.memory_bytes as f64 / 1048576.0,
             d.memory_bytes / d.cells.max(1)
         );
