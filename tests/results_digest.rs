@@ -211,16 +211,25 @@ fn run_tagged(file: &str, sets: &[&str], ranks: usize, threads: usize, tag: &str
     d
 }
 
-#[test]
-fn every_case_gives_the_stored_bits_on_1_and_3_ranks() {
-    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/digests.txt");
-    let bless = std::env::var_os("POLYLBM_BLESS_DIGESTS").is_some();
-    let stored = std::fs::read_to_string(&file).unwrap_or_default();
-    let stored: std::collections::BTreeMap<&str, &str> = stored
-        .lines()
+/// The stored digests, `tests/digests.txt`.
+fn digests_file() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/digests.txt")
+}
+
+/// The `name digest` lines of the digests file by name (comments and blank lines skipped).
+fn parse_digests(text: &str) -> std::collections::BTreeMap<&str, &str> {
+    text.lines()
         .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
         .filter_map(|l| l.split_once(' '))
-        .collect();
+        .collect()
+}
+
+#[test]
+fn every_case_gives_the_stored_bits_on_1_and_3_ranks() {
+    let file = digests_file();
+    let bless = std::env::var_os("POLYLBM_BLESS_DIGESTS").is_some();
+    let text = std::fs::read_to_string(&file).unwrap_or_default();
+    let stored = parse_digests(&text);
     // Every case file is covered: a new case must be added to CASES.
     let mut on_disk: Vec<String> = std::fs::read_dir(case(""))
         .unwrap()
@@ -289,13 +298,8 @@ fn the_500_polygon_case_gives_the_same_bits_on_any_rank_and_thread_count() {
 /// step are covered (the cases run tens of steps, odd and even counts).
 #[test]
 fn in_place_streaming_gives_the_stored_two_lattice_bits_on_1_2_and_3_ranks() {
-    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/digests.txt");
-    let stored = std::fs::read_to_string(&file).unwrap();
-    let stored: std::collections::BTreeMap<&str, &str> = stored
-        .lines()
-        .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
-        .filter_map(|l| l.split_once(' '))
-        .collect();
+    let text = std::fs::read_to_string(digests_file()).unwrap();
+    let stored = parse_digests(&text);
     let mut failures = Vec::new();
     // The two biggest particle cases take most of the wall time and add no path the
     // others lack (the 500-polygon one is in; the 10k one is left to results_digest).
@@ -328,13 +332,8 @@ fn in_place_streaming_gives_the_stored_two_lattice_bits_on_1_2_and_3_ranks() {
 /// force, the IBM, the DEM). And f32 is really on: its digest is not the stored f64 one.
 #[test]
 fn f32_storage_gives_the_same_bits_on_any_layout_and_scheme() {
-    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/digests.txt");
-    let stored = std::fs::read_to_string(&file).unwrap();
-    let stored: std::collections::BTreeMap<&str, &str> = stored
-        .lines()
-        .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
-        .filter_map(|l| l.split_once(' '))
-        .collect();
+    let text = std::fs::read_to_string(digests_file()).unwrap();
+    let stored = parse_digests(&text);
     let cases = [
         "channel.toml",
         "couette.toml",
