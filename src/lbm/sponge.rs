@@ -197,16 +197,20 @@ impl Sponge {
             if own {
                 // The cells' own velocity from their post-collision moments.
                 let (mut r, mut jx, mut jy) = (vec![0.0; nx], vec![0.0; nx], vec![0.0; nx]);
-                let mut row = Vec::with_capacity(nx);
-                for q in 0..Q {
-                    row.clear();
-                    pops.read_post_row(q, yi, &mut row);
-                    for &x in &cells {
-                        r[x] += row[x];
-                        jx[x] += row[x] * CX[q] as f64;
-                        jy[x] += row[x] * CY[q] as f64;
+                // The layer's cells only, read in place (a copy of every whole row, 9 per
+                // layer row and step, cost more than the sums for a side layer of a few
+                // columns).
+                crate::with_slot!(pops, S => {
+                    for q in 0..Q {
+                        let row = pops.post_row::<S>(q, yi);
+                        for &x in &cells {
+                            let f = row[x].load(q);
+                            r[x] += f;
+                            jx[x] += f * CX[q] as f64;
+                            jy[x] += f * CY[q] as f64;
+                        }
                     }
-                }
+                });
                 for &x in &cells {
                     if ux[x].is_nan() {
                         (ux[x], uy[x]) = (jx[x] / r[x], jy[x] / r[x]);
@@ -294,6 +298,49 @@ mod tests {
         let jx: f64 = (0..Q).map(|q| pops.get(q, 19, 1) * CX[q] as f64).sum();
         let want = 0.19 * 1.01 * 0.02 + 0.81 * 0.05;
         assert!((jx - want).abs() < 1e-12, "{jx} vs {want}");
+    }
+
+    /// An outlet opposite a wall has no inlet to take a velocity from: its layer relaxes
+    /// the density and keeps each cell's own velocity (read from the cell's populations),
+    /// in f64 and with f32 storage.
+    #[test]
+    fn outlet_layer_without_an_inlet_keeps_the_cells_own_velocity() {
+        let (place, _, mut sides) = inlet_outlet_box(20, 4, 1.0, (1.01, 0.02, 0.0));
+        sides.left = Side::Wall;
+        for precision in [super::super::Precision::F64, super::super::Precision::F32] {
+            let mut pops = Populations::with_storage(20, 4, Default::default(), precision);
+            macroscopic::initialise(&mut pops, 0, |x, _| (1.01, 0.02 + 1e-4 * x, 0.001));
+            let sp = Sponge {
+                width: 5,
+                strength: 1.0,
+                sides: [false, true, false, false],
+            };
+            let moments = |p: &Populations| {
+                let (mut r, mut jx, mut jy) = (0.0, 0.0, 0.0);
+                for q in 0..Q {
+                    let f = p.get(q, 19, 1);
+                    (r, jx, jy) = (r + f, jx + f * CX[q] as f64, jy + f * CY[q] as f64);
+                }
+                (r, jx, jy)
+            };
+            let (r0, jx0, jy0) = moments(&pops);
+            sp.apply(&mut pops, &sides, &place);
+            let (r, jx, jy) = moments(&pops);
+            // σ = 0.81 of the way to ρ = 1 at the cell's own u = j / ρ.
+            let sg = 0.81;
+            let tol = if precision == super::super::Precision::F64 {
+                1e-12
+            } else {
+                1e-7
+            };
+            assert!(
+                (r - (r0 + sg * (1.0 - r0))).abs() < tol,
+                "{precision:?}: ρ {r}"
+            );
+            let want = |j0: f64| (1.0 - sg) * j0 + sg * 1.0 * j0 / r0;
+            assert!((jx - want(jx0)).abs() < tol, "{precision:?}: jx {jx}");
+            assert!((jy - want(jy0)).abs() < tol, "{precision:?}: jy {jy}");
+        }
     }
 
     #[test]
