@@ -229,7 +229,6 @@ fn sweep_two<C: Collision, S: Slot, const FORCED: bool>(
     let p = Ptrs { src, dst };
     // Rows per task: enough work to amortise scheduling, deterministic either way.
     let min_len = (16384 / nx.max(1)).max(1);
-    let whole = [(0, nx)];
     let row = move |y: usize| {
         let p = p;
         // SAFETY: for interior row y, the source rows y−1..=y+1 and columns −1..=nx exist in
@@ -302,19 +301,7 @@ fn sweep_two<C: Collision, S: Slot, const FORCED: bool>(
         };
         match field {
             None => run(0, nx, false),
-            Some(FieldPtrs { near, .. }) => {
-                let mut x = 0;
-                let mut forced = |(a, b): (usize, usize)| {
-                    run(x, a, false);
-                    run(a, b, true);
-                    x = b;
-                };
-                match near {
-                    Some(s) => s.runs(y, super::spans::SWEEP_GAP).for_each(&mut forced),
-                    None => forced(whole[0]),
-                }
-                run(x, nx, false);
-            }
+            Some(FieldPtrs { near, .. }) => for_row_pieces(near, y, nx, &mut run),
         }
     };
     // One thread: no hand-off to the pool (waking a worker every step costs more than a
@@ -340,6 +327,31 @@ fn sweep_two<C: Collision, S: Slot, const FORCED: bool>(
         },
         (Some(r), false) => r.par_iter().copied().with_min_len(min_len).for_each(row),
     }
+}
+
+/// Cut row `y` (cells `0..nx`) into the pieces of a sweep with a force field, left to
+/// right: `run(a, b, true)` for the forced runs (the spans of `near` with the gaps under
+/// [`SWEEP_GAP`](super::spans::SWEEP_GAP) closed, [`RowSpans::runs`]; the whole row
+/// without spans), `run(a, b, false)` for the cells between them (possibly empty pieces,
+/// which `run` skips). Both streaming schemes' sweeps.
+pub(super) fn for_row_pieces(
+    near: Option<&RowSpans>,
+    y: usize,
+    nx: usize,
+    mut run: impl FnMut(usize, usize, bool),
+) {
+    let whole = near.is_none().then_some((0, nx));
+    let forced = near
+        .into_iter()
+        .flat_map(|s| s.runs(y, super::spans::SWEEP_GAP))
+        .chain(whole);
+    let mut x = 0;
+    for (a, b) in forced {
+        run(x, a, false);
+        run(a, b, true);
+        x = b;
+    }
+    run(x, nx, false);
 }
 
 /// [`NextMoments`] of interior row `y` from the destination planes, uniform force `g`.

@@ -48,7 +48,6 @@ pub(super) fn sweep<C: Collision, S: Slot, const FORCED: bool>(
     let pushed = pops.pushed();
     let planes = Planes(pops.planes_in_place::<S>());
     let min_len = (16384 / nx.max(1)).max(1);
-    let whole = [(0, nx)];
     let row = move |y: usize| {
         let planes = planes;
         // SAFETY: for interior row y the slots x + c_p (x ∈ 0..nx) lie in the padded plane
@@ -130,21 +129,7 @@ pub(super) fn sweep<C: Collision, S: Slot, const FORCED: bool>(
         };
         match field {
             None => run(0, nx, false),
-            Some(fp) => {
-                let mut x = 0;
-                let mut forced = |(lo, hi): (usize, usize)| {
-                    run(x, lo, false);
-                    run(lo, hi, true);
-                    x = hi;
-                };
-                match fp.near {
-                    Some(s) => s
-                        .runs(y, crate::lbm::spans::SWEEP_GAP)
-                        .for_each(&mut forced),
-                    None => forced(whole[0]),
-                }
-                run(x, nx, false);
-            }
+            Some(fp) => super::for_row_pieces(fp.near, y, nx, &mut run),
         }
     };
     // One thread: no hand-off to the pool (as the two-lattice sweep).
