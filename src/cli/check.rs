@@ -320,7 +320,8 @@ pub fn cmd_check(
     r.set("mach", mach);
     r.set("reynolds", reynolds);
     r.line("memory", mem.describe());
-    let mib = |b: u64| (b * d.cells) as f64 / 1048576.0;
+    use polylbm::config::{population_bytes, StorageKind as P, StreamingKind as S};
+    let mib = |s, p| (population_bytes(s, p) * d.cells) as f64 / 1048576.0;
     r.line(
         "populations",
         format!(
@@ -328,10 +329,10 @@ pub fn cmd_check(
             d.memory_bytes as f64 / 1048576.0,
             toml_name(&d.streaming),
             toml_name(&d.storage),
-            mib(144),
-            mib(72),
-            mib(72),
-            mib(36)
+            mib(S::TwoLattice, P::F64),
+            mib(S::InPlace, P::F64),
+            mib(S::TwoLattice, P::F32),
+            mib(S::InPlace, P::F32)
         ),
     );
     let waves = &d.driving.sides;

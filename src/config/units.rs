@@ -253,18 +253,28 @@ impl Derived {
     }
 }
 
-/// Bytes of populations per cell (halo and padding excluded) for a scheme and storage:
-/// lattices × 9 × (8 for f64, 4 for f32).
+impl From<StreamingKind> for crate::lbm::Streaming {
+    fn from(k: StreamingKind) -> Self {
+        match k {
+            StreamingKind::TwoLattice => Self::TwoLattice,
+            StreamingKind::InPlace => Self::InPlace,
+        }
+    }
+}
+
+impl From<StorageKind> for crate::lbm::Precision {
+    fn from(k: StorageKind) -> Self {
+        match k {
+            StorageKind::F64 => Self::F64,
+            StorageKind::F32 => Self::F32,
+        }
+    }
+}
+
+/// Bytes of populations per cell (halo and padding excluded) for a scheme and storage
+/// ([`crate::lbm::Populations::bytes_per_cell`]).
 pub fn population_bytes(streaming: StreamingKind, storage: StorageKind) -> u64 {
-    let lattices = match streaming {
-        StreamingKind::TwoLattice => 2,
-        StreamingKind::InPlace => 1,
-    };
-    let bytes = match storage {
-        StorageKind::F64 => 8,
-        StorageKind::F32 => 4,
-    };
-    lattices * 9 * bytes
+    crate::lbm::Populations::bytes_per_cell(streaming.into(), storage.into()) as u64
 }
 
 impl super::Boundary {

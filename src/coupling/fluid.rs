@@ -4,12 +4,11 @@
 
 use mpi::topology::SimpleCommunicator;
 
-use crate::config::{CollisionKind, Derived, StorageKind, StreamingKind};
+use crate::config::{CollisionKind, Derived};
 use crate::lbm::driving::Driving;
 use crate::lbm::sponge::Sponge;
 use crate::lbm::{
-    self, boundary, macroscopic, Bgk, Fields, Forcing, Populations, Precision, RowSpans, Sides,
-    SlabPlace, Streaming, Trt,
+    self, boundary, macroscopic, Bgk, Fields, Forcing, Populations, RowSpans, Sides, SlabPlace, Trt,
 };
 use crate::parallel::{Decomposition, HaloExchange};
 
@@ -101,15 +100,12 @@ impl FluidSlab {
             }),
             CollisionKind::Trt => Operator::Trt(Trt::new(derived.tau, magic)),
         };
-        let scheme = match derived.streaming {
-            StreamingKind::TwoLattice => Streaming::TwoLattice,
-            StreamingKind::InPlace => Streaming::InPlace,
-        };
-        let precision = match derived.storage {
-            StorageKind::F64 => Precision::F64,
-            StorageKind::F32 => Precision::F32,
-        };
-        let mut pops = Populations::with_storage(derived.nx, decomp.ny, scheme, precision);
+        let mut pops = Populations::with_storage(
+            derived.nx,
+            decomp.ny,
+            derived.streaming.into(),
+            derived.storage.into(),
+        );
         macroscopic::initialise(&mut pops, decomp.y0, |_, _| (1.0, 0.0, 0.0));
         Self {
             pops,
