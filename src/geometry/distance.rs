@@ -155,6 +155,21 @@ pub fn clipped_area_in_box(
 /// of a block of cells, not an 8-bit image. Cost: the cells the boundary crosses plus the
 /// block, against two clippings and a pass over the strip per row before.
 pub fn cell_areas(poly: &[Vec2], i0: f64, j0: f64, ncols: usize, nrows: usize, out: &mut [f64]) {
+    cell_areas_in(poly, i0, j0, ncols, nrows, out, &mut Vec::new());
+}
+
+/// [`cell_areas`] with its buffers in `scratch` (resized as needed, contents ignored): the
+/// inside sums call it for hundreds of particles per step, and a fresh allocation per call
+/// cost time. The same bits.
+pub fn cell_areas_in(
+    poly: &[Vec2],
+    i0: f64,
+    j0: f64,
+    ncols: usize,
+    nrows: usize,
+    out: &mut [f64],
+    scratch: &mut Vec<f64>,
+) {
     assert_eq!(
         out.len(),
         ncols * nrows,
@@ -164,9 +179,11 @@ pub fn cell_areas(poly: &[Vec2], i0: f64, j0: f64, ncols: usize, nrows: usize, o
     if ncols == 0 || nrows == 0 {
         return;
     }
-    // `below[r·ncols + c]`: what every row ≤ r of column c gets from pieces above it
-    // (a small buffer per call: the blocks are a few hundred cells).
-    let mut below = vec![0.0; ncols * nrows];
+    // `below[r·ncols + c]`: what every row ≤ r of column c gets from pieces above it,
+    // then the running sums per column.
+    scratch.clear();
+    scratch.resize(ncols * (nrows + 1), 0.0);
+    let (below, run) = scratch.split_at_mut(ncols * nrows);
     let (cols, rows) = (ncols as f64, nrows as f64);
     let n = poly.len();
     for k in 0..n {
@@ -217,7 +234,6 @@ pub fn cell_areas(poly: &[Vec2], i0: f64, j0: f64, ncols: usize, nrows: usize, o
             c += 1.0;
         }
     }
-    let mut run = vec![0.0; ncols];
     for r in (0..nrows).rev() {
         let (o, bl) = (
             &mut out[r * ncols..(r + 1) * ncols],
@@ -282,6 +298,27 @@ mod tests {
         cell_areas(&star, 4.0, 2.0, ncols, 4, &mut lower);
         for (k, (l, f)) in lower.iter().zip(&full[..4 * ncols]).enumerate() {
             assert!((l - f).abs() < 1e-12, "cell {k}: {l} vs {f}");
+        }
+    }
+
+    #[test]
+    fn cell_areas_with_a_reused_scratch_give_the_same_bits() {
+        // The inside sums keep one scratch buffer from block to block: whatever a larger
+        // or smaller block left in it must not leak into the next block's areas.
+        let star = star();
+        let mut scratch = vec![f64::NAN; 7];
+        for (ncols, nrows, j0) in [(12, 11, 2.0), (5, 3, 4.0), (14, 12, 1.0), (12, 6, 7.0)] {
+            let mut want = vec![0.0; ncols * nrows];
+            cell_areas(&star, 4.0, j0, ncols, nrows, &mut want);
+            let mut got = vec![f64::NAN; ncols * nrows];
+            cell_areas_in(&star, 4.0, j0, ncols, nrows, &mut got, &mut scratch);
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(
+                bits(&got),
+                bits(&want),
+                "block {ncols} × {nrows} from row {j0}"
+            );
+            scratch.iter_mut().for_each(|v| *v = f64::NAN);
         }
     }
 

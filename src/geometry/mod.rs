@@ -30,7 +30,9 @@ mod predicates;
 /// 2D vector of f64 (m, m/s, N/m … as the context says).
 pub type Vec2 = nalgebra::Vector2<f64>;
 
-pub use distance::{cell_areas, clip_half_plane, clipped_area_in_box, polygon_gap, shoelace_area};
+pub use distance::{
+    cell_areas, cell_areas_in, clip_half_plane, clipped_area_in_box, polygon_gap, shoelace_area,
+};
 pub use hull::hull_moments;
 pub use overlap::{
     halfplane_overlaps, halfplane_overlaps_ccw_into, halfplane_overlaps_into, polygon_overlaps,

@@ -34,6 +34,8 @@ pub(super) struct InsideScratch {
     phi: Vec<f64>,
     res: Vec<[f64; 3]>,
     items: Vec<(u32, u32)>,
+    /// Scratch of `cell_areas_in` on the calling thread.
+    areas: Vec<f64>,
 }
 
 /// Below this many cells (or with one thread) the inside sums run on the calling thread.
@@ -120,7 +122,12 @@ impl ParticleCoupling {
             }
         }
         let par = rayon::current_num_threads() > 1 && phi_len >= PAR_MIN_CELLS;
-        let InsideScratch { phi, res, items } = &mut self.inside_scratch;
+        let InsideScratch {
+            phi,
+            res,
+            items,
+            areas,
+        } = &mut self.inside_scratch;
         // `cell_areas` sets every value of its block.
         phi.resize(phi_len, 0.0);
         {
@@ -133,21 +140,24 @@ impl ParticleCoupling {
                 pieces.push((b, piece));
                 rest = tail;
             }
-            let fill = |(b, piece): &mut (&Block, &mut [f64])| {
+            let fill = |(b, piece): &mut (&Block, &mut [f64]), buf: &mut Vec<f64>| {
                 let nrows = piece.len() / b.ncols;
-                crate::geometry::cell_areas(
+                crate::geometry::cell_areas_in(
                     &b.outline,
                     b.i0 as f64,
                     b.j0 as f64,
                     b.ncols,
                     nrows,
                     piece,
+                    buf,
                 );
             };
             if par {
-                pieces.par_iter_mut().for_each(fill);
+                pieces
+                    .par_iter_mut()
+                    .for_each_init(Vec::new, |buf, p| fill(p, buf));
             } else {
-                pieces.iter_mut().for_each(fill);
+                pieces.iter_mut().for_each(|p| fill(p, areas));
             }
         }
         // Pass 2: the row sums in lattice order: (row, block) bucketed by row (a counting
