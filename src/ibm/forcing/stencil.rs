@@ -282,22 +282,22 @@ fn resolve_into<const W: usize>(
         return Ok(None);
     }
     let sx = kernel.stencil(p[0]);
-    *e = Entry {
-        ds: markers.arc_lengths()[b],
-        wx: std::array::from_fn(|k| sx.weights[k]),
-        wy: std::array::from_fn(|k| sy.weights[k]),
-        ..Entry::UNUSED
-    };
+    // The entry is formed in locals and stored once: filled in place, its u32 pieces were
+    // stored one by one and read back as whole arrays for the support sum below, a
+    // store-to-load forwarding stall that the profile put at a third of the plan's time.
+    let (mut cols, mut wrows, mut orows) = ([NONE; W], [NONE; W], [NONE; W]);
+    let wx: [f64; W] = std::array::from_fn(|k| sx.weights[k]);
+    let wy: [f64; W] = std::array::from_fn(|k| sy.weights[k]);
     for k in 0..w {
         if let Some(c) = grid.wrap_col(sx.start + k as isize) {
-            e.cols[k] = c as u32;
+            cols[k] = c as u32;
         }
         if let Some(g) = grid.wrap_row(sy.start + k as isize) {
             if let Some(r) = slab.own_row(g) {
-                e.orows[k] = r as u32;
+                orows[k] = r as u32;
             }
             match slab.window_row(g) {
-                Some(r) => e.wrows[k] = r as u32,
+                Some(r) => wrows[k] = r as u32,
                 None => {
                     return Err(IbmError::WindowTooSmall {
                         marker: b,
@@ -311,10 +311,8 @@ fn resolve_into<const W: usize>(
             }
         }
     }
-    // Plain index loops over copies: with the filtered iterators of before, the sum
-    // went through the stack at every term (a store-to-load chain that was a third of
-    // the plan's time). The same terms in the same order.
-    let (wrows, cols, wx, wy) = (e.wrows, e.cols, e.wx, e.wy);
+    // Plain index loops over the locals: with the filtered iterators of before, the sum
+    // went through the stack at every term. The same terms in the same order.
     let mut sw = 0.0;
     for k in 0..W {
         if wrows[k] == NONE {
@@ -326,6 +324,14 @@ fn resolve_into<const W: usize>(
             }
         }
     }
+    *e = Entry {
+        ds: markers.arc_lengths()[b],
+        cols,
+        wrows,
+        orows,
+        wx,
+        wy,
+    };
     Ok(Some((home, sw)))
 }
 
