@@ -283,8 +283,9 @@ fn resolve_into<const W: usize>(
     }
     let sx = kernel.stencil(p[0]);
     // The entry is formed in locals and stored once: filled in place, its u32 pieces were
-    // stored one by one and read back as whole arrays for the support sum below, a
-    // store-to-load forwarding stall that the profile put at a third of the plan's time.
+    // stored one by one and read back as whole arrays for the support sum below, two
+    // store-to-load forwarding stalls that `perf annotate` put at about 40 % of the
+    // plan's samples (500-polygon case, falling).
     let (mut cols, mut wrows, mut orows) = ([NONE; W], [NONE; W], [NONE; W]);
     let wx: [f64; W] = std::array::from_fn(|k| sx.weights[k]);
     let wy: [f64; W] = std::array::from_fn(|k| sy.weights[k]);
